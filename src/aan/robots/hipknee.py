@@ -1,0 +1,268 @@
+r"""Hip–knee rehabilitation robot with the subject's leg strapped to it (Xu et al. 2023, §4–5).
+
+The robot of Xu et al. 2023 (a lower-extremity robot with magnetorheological
+(MR) actuators, Xu et al. 2019) drives hip and knee flexion/extension in the
+sagittal plane. Its dynamics are eq. (14):
+
+.. math::  M(q)\ddot q + C(q,\dot q)\dot q + G(q) + f(\dot q) + \tau_{dis} = \tau_{act} + \tau_h
+
+The subject's thigh and shank are strapped to the robot's links, so the plant's
+M, C and G are those of the robot links plus the leg segments (each combined
+link is a rigid body with the summed mass, the combined centre of mass and the
+parallel-axis inertia). τ_h is then the torque of the subject's muscles at hip
+and knee; the passive leg is part of the plant.
+
+Angles (the library's lower-limb convention, also MyoLeg's):
+
+* q1 = hip flexion, the thigh's angle from the downward vertical, forward positive;
+* q2 = knee flexion, positive when the shank folds back behind the thigh, so the
+  shank's absolute angle is q1 − q2.
+
+The dynamics reuse the 2-link kernel :func:`aan.robots.arm2.mcg` through the
+change of coordinates q' = T q, T = diag(1, −1) (q'2 is the arm's relative angle):
+M = T M' T, C = T C' T, G = T G'.
+
+Unstated by the paper, chosen here and documented in ``docs/reproduction.md``:
+
+* leg segments from Winter (2009), *Biomechanics and Motor Control of Human
+  Movement*, 4th ed., Table 4.1 — thigh 0.100 M, length 0.245 H, centre of
+  mass 0.433 from the hip, radius of gyration 0.323 of the length; leg + foot
+  0.061 M, length 0.246 H, centre of mass 0.606 from the knee, radius of gyration 0.416;
+* robot links: thigh 4 kg and shank 3 kg uniform rods as long as the subject's
+  segments (the robot is adjusted to the subject);
+* MR-actuator friction f(q̇) = b q̇ + f_c tanh(q̇ / v_s): viscous b = 0.5 N m s/rad,
+  Coulomb f_c = 1.0 N m, smoothing speed v_s = 0.01 rad/s, per joint.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from .._validate import nonnegative, positive
+from .arm2 import N_MCG, N_PARAMS, Arm2Params, mcg
+
+# packed layout: arm2 packed (N_PARAMS) | b1 b2 | fc1 fc2 | v_s
+P_B = N_PARAMS
+P_FC = N_PARAMS + 2
+P_VS = N_PARAMS + 4
+N_PACKED = N_PARAMS + 5
+#: dynamics cache: mcg layout (9) | friction torque f(q̇) (2)
+N_DYN = N_MCG + 2
+NX = 4
+
+# Winter (2009) Table 4.1 segment fractions: mass / M, length / H, COM from proximal / length,
+# radius of gyration about the COM / length.
+WINTER_THIGH = {"mass": 0.100, "length": 0.245, "com": 0.433, "gyration": 0.323}
+WINTER_LEG_FOOT = {"mass": 0.061, "length": 0.246, "com": 0.606, "gyration": 0.416}
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A rigid link: mass [kg], length [m], centre of mass from the proximal joint [m], inertia about it [kg m²]."""
+
+    mass: float
+    length: float
+    com: float
+    inertia: float
+
+    def __post_init__(self):
+        positive("mass", self.mass)
+        positive("length", self.length)
+        nonnegative("com", self.com)
+        nonnegative("inertia", self.inertia)
+
+    @classmethod
+    def rod(cls, mass: float, length: float) -> "Segment":
+        """A uniform rod pivoting at one end."""
+        return cls(mass, length, 0.5 * length, mass * length**2 / 12.0)
+
+    @classmethod
+    def winter(cls, fractions: dict, body_mass: float, height: float) -> "Segment":
+        """A segment from Winter's anthropometric fractions for a subject of ``body_mass`` [kg], ``height`` [m]."""
+        positive("body_mass", body_mass)
+        positive("height", height)
+        m = fractions["mass"] * body_mass
+        L = fractions["length"] * height
+        return cls(m, L, fractions["com"] * L, m * (fractions["gyration"] * L) ** 2)
+
+
+def combine(a: Segment, b: Segment) -> Segment:
+    """Two rigid bodies on the same pivot and link length (robot link + strapped leg segment)."""
+    m = a.mass + b.mass
+    c = (a.mass * a.com + b.mass * b.com) / m
+    inertia = a.inertia + a.mass * (a.com - c) ** 2 + b.inertia + b.mass * (b.com - c) ** 2
+    return Segment(m, max(a.length, b.length), c, inertia)
+
+
+@dataclass(frozen=True)
+class LegParams:
+    """The subject's leg: Winter (2009) segments for body mass and height."""
+
+    body_mass: float = field(default=70.0, metadata={"unit": "kg", "source": "choice (an adult)"})
+    height: float = field(default=1.75, metadata={"unit": "m", "source": "choice (an adult)"})
+
+    def __post_init__(self):
+        positive("body_mass", self.body_mass)
+        positive("height", self.height)
+
+    @property
+    def thigh(self) -> Segment:
+        return Segment.winter(WINTER_THIGH, self.body_mass, self.height)
+
+    @property
+    def shank(self) -> Segment:
+        """Leg + foot as one segment (the foot held by the robot's footplate)."""
+        return Segment.winter(WINTER_LEG_FOOT, self.body_mass, self.height)
+
+
+@dataclass(frozen=True)
+class FrictionParams:
+    """MR-actuator friction f(q̇) = b q̇ + f_c tanh(q̇ / v_s), per joint (values unstated in the paper)."""
+
+    viscous: tuple = field(default=(0.5, 0.5), metadata={"unit": "N m s/rad", "source": "choice"})
+    coulomb: tuple = field(default=(1.0, 1.0), metadata={"unit": "N m", "source": "choice"})
+    smoothing: float = field(default=0.01, metadata={"unit": "rad/s", "source": "choice"})
+
+    def __post_init__(self):
+        for name in ("viscous", "coulomb"):
+            v = tuple(float(x) for x in getattr(self, name))
+            if len(v) != 2:
+                raise ValueError(f"friction {name} must have 2 entries, got {v}")
+            for i, x in enumerate(v):
+                nonnegative(f"friction {name}[{i}]", x)
+            object.__setattr__(self, name, v)
+        positive("friction smoothing", self.smoothing)
+
+    def scaled(self, factor: float) -> "FrictionParams":
+        return FrictionParams(tuple(factor * v for v in self.viscous), tuple(factor * v for v in self.coulomb),
+                              self.smoothing)
+
+
+@nb.njit(cache=True, inline="always")
+def hipknee_dynamics(p, x, d):
+    """M, C, G in hip/knee-flexion coordinates (mcg layout) and the friction torque f(q̇) in d[9:11]."""
+    mcg(p, x[0], -x[1], x[2], -x[3], d)
+    d[1] = -d[1]
+    d[4] = -d[4]
+    d[5] = -d[5]
+    d[8] = -d[8]
+    vs = p[P_VS]
+    d[9] = p[P_B] * x[2] + p[P_FC] * math.tanh(x[2] / vs)
+    d[10] = p[P_B + 1] * x[3] + p[P_FC + 1] * math.tanh(x[3] / vs)
+
+
+@nb.njit(cache=True, inline="always")
+def hipknee_deriv(p, x, u, tau_h, d, dx):
+    """ẋ of eq. (14) (τ_dis = 0): M q̈ = τ_act + τ_h − C q̇ − G − f(q̇)."""
+    r1 = u[0] + tau_h[0] - d[3] * x[2] - d[4] * x[3] - d[7] - d[9]
+    r2 = u[1] + tau_h[1] - d[5] * x[2] - d[6] * x[3] - d[8] - d[10]
+    det = d[0] * d[2] - d[1] * d[1]
+    dx[0] = x[2]
+    dx[1] = x[3]
+    dx[2] = (d[2] * r1 - d[1] * r2) / det
+    dx[3] = (d[0] * r2 - d[1] * r1) / det
+
+
+class HipKneeRobot:
+    """The hip–knee robot with the subject's leg strapped to it (plant of Xu 2023).
+
+    Parameters
+    ----------
+    leg : LegParams
+        The subject (Winter segments); ``None`` for the robot alone.
+    robot_thigh, robot_shank : Segment
+        The robot's links (default uniform rods of 4 kg and 3 kg, as long as the leg's segments).
+    friction : FrictionParams
+    g : float
+        Gravity [m/s²] (sagittal plane).
+    """
+
+    n_dof = 2
+    nx = NX
+    state_names = ("q1", "q2", "qd1", "qd2")
+    n_dyn = N_DYN
+    n_model_params = N_PACKED
+    sensor_limits_default = (50.0, 200.0)
+
+    def __init__(self, leg: LegParams | None = LegParams(), *, robot_thigh: Segment | None = None,
+                 robot_shank: Segment | None = None, friction: FrictionParams | None = None, g: float = 9.81):
+        self.leg = leg
+        ref = leg if leg is not None else LegParams()
+        self.robot_thigh = robot_thigh if robot_thigh is not None else Segment.rod(4.0, ref.thigh.length)
+        self.robot_shank = robot_shank if robot_shank is not None else Segment.rod(3.0, ref.shank.length)
+        self.friction = friction if friction is not None else FrictionParams()
+        self.g = nonnegative("g", g)
+
+    def __repr__(self):
+        return f"HipKneeRobot(leg={self.leg!r}, friction={self.friction!r})"
+
+    def links(self) -> tuple[Segment, Segment]:
+        """The combined (robot + leg) thigh and shank."""
+        if self.leg is None:
+            return self.robot_thigh, self.robot_shank
+        return combine(self.robot_thigh, self.leg.thigh), combine(self.robot_shank, self.leg.shank)
+
+    def arm_params(self) -> Arm2Params:
+        a, b = self.links()
+        return Arm2Params(m1=a.mass, m2=b.mass, l1=a.length, l2=b.length, lc1=a.com, lc2=b.com,
+                          I1=a.inertia, I2=b.inertia, g=self.g)
+
+    def packed(self) -> np.ndarray:
+        f = self.friction
+        return np.concatenate([self.arm_params().packed(), f.viscous, f.coulomb, [f.smoothing]])
+
+    @property
+    def kernel(self):
+        return hipknee_deriv
+
+    @property
+    def dynamics_kernel(self):
+        return hipknee_dynamics
+
+    def initial_state(self, q0: np.ndarray, qd0: np.ndarray, packed: np.ndarray) -> np.ndarray:
+        return np.concatenate([q0, qd0], axis=1)
+
+    # -- numpy-level helpers --------------------------------------------------
+    def dynamics(self, q, qd):
+        """M (2,2), C (2,2), G (2,) and friction f (2,) at (q, q̇) in hip/knee-flexion coordinates."""
+        d = np.empty(N_DYN)
+        hipknee_dynamics(self.packed(), np.r_[np.asarray(q, float), np.asarray(qd, float)], d)
+        M = np.array([[d[0], d[1]], [d[1], d[2]]])
+        C = np.array([[d[3], d[4]], [d[5], d[6]]])
+        return M, C, d[7:9].copy(), d[9:11].copy()
+
+    def inverse_dynamics(self, q, qd, qdd, *, friction: bool = True) -> np.ndarray:
+        """τ = M q̈ + C q̇ + G (+ f) along a trajectory; arrays (T, 2) → (T, 2) [N m]."""
+        q, qd, qdd = (np.atleast_2d(np.asarray(a, float)) for a in (q, qd, qdd))
+        out = np.empty_like(q)
+        p = self.packed()
+        d = np.empty(N_DYN)
+        for k in range(q.shape[0]):
+            hipknee_dynamics(p, np.r_[q[k], qd[k]], d)
+            out[k, 0] = d[0] * qdd[k, 0] + d[1] * qdd[k, 1] + d[3] * qd[k, 0] + d[4] * qd[k, 1] + d[7]
+            out[k, 1] = d[1] * qdd[k, 0] + d[2] * qdd[k, 1] + d[5] * qd[k, 0] + d[6] * qd[k, 1] + d[8]
+            if friction:
+                out[k] += d[9:11]
+        return out
+
+    def forward_kinematics(self, q) -> np.ndarray:
+        """Knee and ankle positions [x forward, y up] [m], shape (..., 2, 2), hip at the origin."""
+        q = np.asarray(q, float)
+        a, b = self.links()
+        th, sh = q[..., 0], q[..., 0] - q[..., 1]
+        knee = np.stack([a.length * np.sin(th), -a.length * np.cos(th)], axis=-1)
+        ankle = knee + np.stack([b.length * np.sin(sh), -b.length * np.cos(sh)], axis=-1)
+        return np.stack([knee, ankle], axis=-2)
+
+    def energy(self, x) -> float:
+        """Kinetic + potential energy [J] of x = [q, q̇] (potential zero hanging straight down)."""
+        x = np.asarray(x, float)
+        M, _, _, _ = self.dynamics(x[:2], x[2:])
+        a, b = self.links()
+        th, sh = x[0], x[0] - x[1]
+        pot = (a.mass * a.com + b.mass * a.length) * self.g * (1 - np.cos(th)) + b.mass * b.com * self.g * (1 - np.cos(sh))
+        return 0.5 * x[2:] @ M @ x[2:] + pot
