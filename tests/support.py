@@ -50,3 +50,44 @@ class ZeroController(Controller):
         return _ZeroAdapter(batch)
 
 
+
+
+# ---------------------------------------------------------------------------
+# A periodic sinusoidal joint reference (closed-form derivatives)
+# ---------------------------------------------------------------------------
+@nb.njit(cache=False)
+def _sinusoid(pref, t, r):
+    w = pref[0]
+    for j in range(2):
+        a = pref[1 + j]
+        c = pref[3 + j]
+        ph = pref[5 + j]
+        s = np.sin(w * t + ph)
+        co = np.cos(w * t + ph)
+        r[j] = c + a * s
+        r[2 + j] = a * w * co
+        r[4 + j] = -a * w * w * s
+
+
+class Sinusoid:
+    """q_d,j(t) = offset_j + amp_j sin(2π t / period + phase_j) [rad]."""
+
+    def __init__(self, period=4.0, amp=(0.3, 0.4), offset=(0.2, 0.5), phase=(0.0, 1.0)):
+        self.period = float(period)
+        self.amp = np.asarray(amp, float)
+        self.offset = np.asarray(offset, float)
+        self.phase = np.asarray(phase, float)
+
+    @property
+    def kernel(self):
+        return _sinusoid
+
+    def packed(self):
+        return np.r_[2 * np.pi / self.period, self.amp, self.offset, self.phase]
+
+    def joint(self, t):
+        t = np.asarray(t, float)[:, None]
+        w = 2 * np.pi / self.period
+        s = np.sin(w * t + self.phase)
+        c = np.cos(w * t + self.phase)
+        return self.offset + self.amp * s, self.amp * w * c, -self.amp * w * w * s

@@ -1,0 +1,180 @@
+r"""Admittance control, the baseline of Xu et al. 2023 (after Li et al. 2017).
+
+An admittance model turns the measured interaction torque into an offset of the
+reference, which a position loop tracks:
+
+.. math::
+    M_d\ddot x_a + D_d\dot x_a + K_d x_a = \tau_h,\qquad q_d = q_d^* + x_a ,
+
+per joint, with no trajectory deformation and no gain modification (Xu 2023 §5).
+The position loop is the same Slotine–Li tracking law as the proposed controller
+(same Λ and K_D, so the same position-loop bandwidth) without the −τ̂_h
+feed-forward: an admittance controller lets the human's torque move the robot
+through the admittance, it does not cancel it.
+
+"The admittance parameters were regulated while responding to the subjects'
+biological actions" (§5): here D_d and K_d are scaled per task by
+(1 − κ ā), with ā the mean normalised EMG of the previous task per joint (more
+activation, more compliance), and floored at ``min_scale``.
+
+Internal states (integrated by the engine): z = [x_a1, x_a2, ẋ_a1, ẋ_a2].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from .._validate import ConfigError, nonnegative, positive
+from ..sim._stack import stack_array
+from ..sim.components import Adapter, Controller
+from .xu2023 import slotine_li
+
+O_LAM = 0      # Λ (2)
+O_KD = 2       # K_D (2)
+O_MD = 4       # M_d (2)
+O_DD = 6       # D_d (2)
+O_KDD = 8      # K_d (2)
+N_PC = 10
+W_TH = 0       # the law hands τ_h to zdot through the scratch row (same stage)
+SIGNALS = ("qd_des1", "qd_des2", "phi1", "phi2", "qt1", "qt2", "e1", "e2", "abs_tau_h1", "abs_tau_h2",
+           "abs_dd1", "abs_dd2", "epud_num1", "epud_num2", "u_sq", "abs_qt1", "abs_qt2")
+
+
+@nb.njit(cache=True, inline="always")
+def admittance_law(pc, t, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
+    track = stack_array(6)
+    xa1 = x[oz]
+    xa2 = x[oz + 1]
+    va1 = x[oz + 2]
+    va2 = x[oz + 3]
+    aa1 = (tau_meas[0] - pc[O_DD] * va1 - pc[O_KDD] * xa1) / pc[O_MD]
+    aa2 = (tau_meas[1] - pc[O_DD + 1] * va2 - pc[O_KDD + 1] * xa2) / pc[O_MD + 1]
+    qd1 = r[0] + xa1
+    qd2 = r[1] + xa2
+    slotine_li(pc[O_LAM], pc[O_LAM + 1], pc[O_KD], pc[O_KD + 1], d, x, qd1, qd2, r[2] + va1, r[3] + va2,
+               r[4] + aa1, r[5] + aa2, track)
+    u[0] = track[0]
+    u[1] = track[1]
+    w[W_TH] = tau_meas[0]
+    w[W_TH + 1] = tau_meas[1]
+    sig[0] = qd1
+    sig[1] = qd2
+    sig[2] = xa1
+    sig[3] = xa2
+    sig[4] = track[2]
+    sig[5] = track[3]
+    sig[6] = track[4]
+    sig[7] = track[5]
+    sig[8] = abs(tau_meas[0])
+    sig[9] = abs(tau_meas[1])
+    sig[10] = abs(xa1)
+    sig[11] = abs(xa2)
+    sig[12] = abs(tau_meas[0] * xa1)
+    sig[13] = abs(tau_meas[1] * xa2)
+    sig[14] = track[0] * track[0] + track[1] * track[1]
+    sig[15] = abs(track[2])
+    sig[16] = abs(track[3])
+
+
+@nb.njit(cache=True, inline="always")
+def admittance_zdot(pc, x, oz, u, d, dx, w):
+    """ẋ_a = v, v̇ = (τ_h − D_d v − K_d x_a)/M_d, with τ_h from the law of the same stage."""
+    for j in range(2):
+        xa = x[oz + j]
+        va = x[oz + 2 + j]
+        dx[oz + j] = va
+        dx[oz + 2 + j] = (w[W_TH + j] - pc[O_DD + j] * va - pc[O_KDD + j] * xa) / pc[O_MD + j]
+
+
+def _pair(name, v):
+    v = tuple(float(x) for x in v)
+    if len(v) != 2:
+        raise ConfigError(f"{name} must have 2 entries, got {v}")
+    for i, x in enumerate(v):
+        positive(f"{name}[{i}]", x)
+    return v
+
+
+@dataclass(frozen=True)
+class AdmittanceGains:
+    """Admittance baseline gains. SI units; tuned once by the rule in the module docstring.
+
+    M_d, D_d, K_d: a critically damped joint admittance of 2 Hz natural frequency
+    (K_d = M_d ω², D_d = 2 M_d ω) with M_d = 1 kg m², so 10 N m of interaction
+    gives a 0.063 rad steady offset. Li et al. 2017 regulate these parameters with
+    EMG; their values are not given in Xu 2023.
+    """
+
+    lam: tuple = field(default=(5.0, 5.0), metadata={"unit": "1/s", "source": "same as the proposed controller"})
+    KD: tuple = field(default=(20.0, 20.0), metadata={"unit": "N m s/rad", "source": "same as the proposed K_D,0"})
+    Md: tuple = field(default=(1.0, 1.0), metadata={"unit": "kg m^2", "source": "choice"})
+    Dd: tuple = field(default=(2.0 * 2 * np.pi * 2.0,) * 2, metadata={"unit": "N m s/rad", "source": "ζ = 1"})
+    Kd: tuple = field(default=((2 * np.pi * 2.0) ** 2,) * 2, metadata={"unit": "N m/rad", "source": "ω = 2 Hz"})
+    emg_gain: float = field(default=0.5, metadata={"source": "κ of the EMG regulation"})
+    min_scale: float = field(default=0.2, metadata={"source": "floor on the EMG scaling"})
+
+    def __post_init__(self):
+        for name in ("lam", "KD", "Md", "Dd", "Kd"):
+            object.__setattr__(self, name, _pair(name, getattr(self, name)))
+        nonnegative("emg_gain", self.emg_gain)
+        if not 0.0 < self.min_scale <= 1.0:
+            raise ConfigError(f"min_scale must lie in (0, 1], got {self.min_scale}")
+
+
+class AdmittanceController(Controller):
+    """Admittance control with EMG-regulated admittance (Xu 2023's baseline).
+
+    Parameters
+    ----------
+    model : HipKneeRobot
+        The position loop's model (M̂, Ĉ, Ĝ, f̂).
+    gains : AdmittanceGains
+    activation_level : callable(i) -> (B, 2) or None
+        Mean normalised EMG per joint of task ``i`` (the scenario's EMG chain); ``None``
+        keeps the admittance fixed.
+    """
+
+    nz = 4
+    signal_names = SIGNALS
+
+    def __init__(self, *, model, gains: AdmittanceGains | None = None, activation_level=None):
+        self.model = model
+        self.gains = gains if gains is not None else AdmittanceGains()
+        self.activation_level = activation_level
+
+    def __repr__(self):
+        return f"AdmittanceController(gains={self.gains!r})"
+
+    @property
+    def kernels(self):
+        return admittance_law, admittance_zdot
+
+    def model_packed(self):
+        return self.model.packed()
+
+    def base_params(self) -> np.ndarray:
+        g = self.gains
+        return np.concatenate([g.lam, g.KD, g.Md, g.Dd, g.Kd])
+
+    def adapter(self, batch):
+        return _AdmittanceAdapter(self, batch)
+
+
+class _AdmittanceAdapter(Adapter):
+    def __init__(self, ctrl: AdmittanceController, batch: int):
+        self.ctrl = ctrl
+        self.batch = batch
+
+    def before_trial(self, i, history):
+        g = self.ctrl.gains
+        scale = np.ones((self.batch, 2))
+        if self.ctrl.activation_level is not None and i > 0:
+            a = np.asarray(self.ctrl.activation_level(i - 1), float)
+            scale = np.clip(1.0 - g.emg_gain * np.broadcast_to(a, (self.batch, 2)), g.min_scale, 1.0)
+        pc = np.tile(self.ctrl.base_params(), (self.batch, 1))
+        pc[:, O_DD:O_DD + 2] *= scale
+        pc[:, O_KDD:O_KDD + 2] *= scale
+        return pc, {"admittance_scale1": scale[:, 0].copy(), "admittance_scale2": scale[:, 1].copy()}

@@ -1,0 +1,508 @@
+r"""Xu et al. 2023: trajectory deformation plus an AAN controller with feedback-gain modification (§3–4).
+
+Control law, eq. (17) read in the Slotine–Li form. With q̃ = q − q_d and the sliding
+variable e = q̃̇ + Λq̃ (eq. (16)):
+
+.. math::
+    \tau_{act} = \hat M\ddot q_r + \hat C\dot q_r + \hat G + \hat f - \hat\tau_h - K_D e,
+    \qquad \dot q_r = \dot q_d - \Lambda\tilde q,\ \ddot q_r = \ddot q_d - \Lambda\dot{\tilde q}.
+
+Written literally, eq. (17) (M̂ė + Ĉe + ... ) contains q̈ through ė and does not lead
+to the closed loop eq. (37); the form above does: M ė + C e + K_D e = τ_h − τ̂_h +
+(model mismatch), which is eq. (37) with τ_d the total disturbance.
+
+Desired trajectory, eqs. (9)–(13): q_d = q_d* + Φ, with Φ = μ δ H β τ_h(t_i) on
+deformation windows [t_i, t_i + p]. With β = 1 the window's shape is fixed,
+h = δ H 1 [1/(N m)·rad with the explicit gain], so Φ(t) = c h(t − t_i) with the
+scalar c = gain · μ · τ_h(t_i) latched at the window start. Windows are the
+flexion and extension phases of each joint's reference (four updates per gait
+cycle, §5), precomputed from the reference.
+
+The assistance level μ = τ_h/τ̂_h is ill-posed pointwise (τ̂_h crosses zero in
+gait). The default reading is per window: μ = clip(mean|τ_h| / max(mean|τ_req|,
+floor), 0, 1) over the joint's previous window, with τ_req the torque the subject
+would need to do the task alone (inverse dynamics of the leg on the reference),
+and the direction from sign τ_h(t_i).
+
+Between tasks, eqs. (21)–(22), per joint:
+
+.. math::
+    K_{D,i+1} = (1+\omega_i)K_{D,i},\quad
+    \omega_i = \frac{u_{i-1}-u_i}{\tau^{exp}}\left(\frac{u_i}{u_{i-1}}\right)^{\operatorname{sign}(u_{i-1}-u_i)}\omega_{nom},
+    \quad u_i = \frac{\overline{|\tau_h|}_i}{\overline{|\tau_{req}|}_i}
+
+with τ^exp read as a dimensionless expected change of participation (0.1) rather
+than a torque (30 N m leaves K_D still within 0.1 %), u floored at ``u_floor`` (the
+law divides by u_{i−1}), ω clamped inside (−1, 1) and K_D kept ≥ ``KD_min``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from .._validate import ConfigError, choice, finite, nonnegative, positive
+from ..sim._stack import stack_array
+from ..sim.components import Adapter, Controller, zdot_none
+
+# ---------------------------------------------------------------------------
+# Parameter layout of the law (pc). Window table then shape tables then the estimator block.
+# ---------------------------------------------------------------------------
+O_LAM = 0            # Λ (2)
+O_KD = 2             # K_D diag (2)
+O_COMP = 4           # weight on −τ̂_h (1 = eq. (17), 0 = no compensation)
+O_DEFORM = 5         # 1.0 deformation on
+O_GAIN = 6           # compliance gain [rad/(N m) per unit of δH1]
+O_FLOOR = 7          # μ floor on mean|τ_req| [N m]
+O_MU_MODE = 8        # 0 windowed, 1 pointwise (paper-literal), 2 fixed μ = 1
+O_DELTA = 9          # δ [s]
+O_NWIN = 10          # number of windows
+O_EST = 11           # offset of the estimator block
+O_WIN = 12           # window table: MAX_WIN rows of (joint, t_start, n_points, shape offset, mean|τ_req|)
+MAX_WIN = 16
+WIN_W = 5
+O_SHAPES = O_WIN + MAX_WIN * WIN_W
+MU_MODES = {"window": 0, "pointwise": 1, "one": 2}
+
+# persistent per-trial memory in the scratch row w (zeroed at every trial start)
+W_C = 40             # latched c per joint
+W_TI = 42            # window start per joint
+W_WIN = 44           # current window index + 1 per joint (0 = none yet)
+W_SUM = 46           # Σ|τ_h| over the current window, per joint
+W_CNT = 48           # samples in it
+W_MU = 50            # μ in use per joint
+W_LAST_T = 52        # last time a sample was accumulated (+1 so 0 means none)
+W_PREV_MEAN = 53     # mean|τ_h| of the previous window, per joint
+W_PREV_REQ = 55      # mean|τ_req| of the previous window, per joint
+
+SIGNALS = ("qd_des1", "qd_des2", "phi1", "phi2", "qt1", "qt2", "e1", "e2", "tau_hat1", "tau_hat2",
+           "abs_tau_h1", "abs_tau_h2", "abs_dd1", "abs_dd2", "epud_num1", "epud_num2", "mu1", "mu2",
+           "u_sq", "abs_qt1", "abs_qt2")
+
+
+# ---------------------------------------------------------------------------
+# Human-torque estimates τ̂_h used by the law: est(pc, off, t, x, out)
+# ---------------------------------------------------------------------------
+@nb.njit(cache=True, inline="always")
+def _no_estimate(pc, off, t, x, out):
+    out[0] = 0.0
+    out[1] = 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def _tabulated_estimate(pc, off, t, x, out):
+    """Linear interpolation of a torque table [dt, n, τ1..., τ2...] at time t (held at the ends)."""
+    dt = pc[off]
+    n = int(pc[off + 1])
+    s = t / dt
+    if s <= 0.0:
+        i, a = 0, 0.0
+    elif s >= n - 1:
+        i, a = n - 2, 1.0
+    else:
+        i = int(s)
+        a = s - i
+    out[0] = (1 - a) * pc[off + 2 + i] + a * pc[off + 3 + i]
+    out[1] = (1 - a) * pc[off + 2 + n + i] + a * pc[off + 3 + n + i]
+
+
+class NoEstimate:
+    """τ̂_h ≡ 0 (no human-torque compensation)."""
+
+    kernel = staticmethod(_no_estimate)
+
+    def packed(self) -> np.ndarray:
+        return np.zeros(0)
+
+
+class TabulatedEstimate:
+    """τ̂_h(t) from a table sampled every ``dt`` over the trial, shape (n, 2) [N m]."""
+
+    kernel = staticmethod(_tabulated_estimate)
+
+    def __init__(self, dt: float, table):
+        self.dt = positive("estimate dt", dt)
+        tab = np.asarray(table, float)
+        if tab.ndim != 2 or tab.shape[1] != 2 or tab.shape[0] < 2:
+            raise ConfigError(f"estimate table must have shape (n >= 2, 2), got {tab.shape}")
+        if not np.all(np.isfinite(tab)):
+            raise ConfigError("estimate table must be finite")
+        self.table = tab
+
+    def packed(self) -> np.ndarray:
+        return np.concatenate([[self.dt, self.table.shape[0]], self.table[:, 0], self.table[:, 1]])
+
+
+# ---------------------------------------------------------------------------
+# The law
+# ---------------------------------------------------------------------------
+@nb.njit(cache=True, inline="always")
+def _shape_at(pc, off, n, delta, s, j):
+    """Linear interpolation of the j-th table (0 = h, 1 = ḣ, 2 = ḧ) of a window shape at s ∈ [0, (n−1)δ]."""
+    x = s / delta
+    if x <= 0.0:
+        return pc[off + j * n]
+    if x >= n - 1:
+        return pc[off + j * n + n - 1]
+    i = int(x)
+    a = x - i
+    return (1 - a) * pc[off + j * n + i] + a * pc[off + j * n + i + 1]
+
+
+@nb.njit(cache=True, inline="always")
+def deformation_update(pc, t, tau_meas, tau_hat, w, phi):
+    """Deformation Φ, Φ̇, Φ̈ per joint at t (written to phi[0:6] as [Φ1, Φ2, Φ̇1, Φ̇2, Φ̈1, Φ̈2]).
+
+    Keeps the window state in the scratch row w (persistent over the trial);
+    ``tau_hat`` is the estimator's τ̂_h(t), used by the pointwise (paper-literal) μ only.
+    """
+    for k in range(6):
+        phi[k] = 0.0
+    nwin = int(pc[O_NWIN])
+    delta = pc[O_DELTA]
+    new_sample = t + 1.0 > w[W_LAST_T] + 1e-12
+    if new_sample:
+        w[W_LAST_T] = t + 1.0
+    for j in range(2):
+        if new_sample:
+            w[W_SUM + j] += abs(tau_meas[j])
+            w[W_CNT + j] += 1.0
+        # the window of joint j containing t (windows do not overlap per joint)
+        found = -1
+        for k in range(nwin):
+            o = O_WIN + k * WIN_W
+            if int(pc[o]) == j:
+                ts = pc[o + 1]
+                p = (pc[o + 2] - 1.0) * delta
+                if ts <= t + 1e-12 and t < ts + p - 1e-12:
+                    found = k
+                    break
+        if found < 0:
+            continue
+        o = O_WIN + found * WIN_W
+        if int(w[W_WIN + j]) != found + 1:
+            # entering a new window: close the previous one, set μ, latch c = gain μ τ_h(t_i)
+            if w[W_CNT + j] > 0.0:
+                w[W_PREV_MEAN + j] = w[W_SUM + j] / w[W_CNT + j]
+            w[W_SUM + j] = 0.0
+            w[W_CNT + j] = 0.0
+            mode = int(pc[O_MU_MODE])
+            req_prev = w[W_PREV_REQ + j]
+            if mode == 0:
+                mu = w[W_PREV_MEAN + j] / max(req_prev, pc[O_FLOOR]) if w[W_WIN + j] > 0.0 else 0.0
+                mu = min(max(mu, 0.0), 1.0)
+            elif mode == 1:
+                # paper-literal μ = τ_h(t_i)/τ̂_h(t_i): unbounded where τ̂_h crosses zero
+                den = tau_hat[j]
+                if abs(den) < 1e-9:
+                    den = 1e-9 if den >= 0.0 else -1e-9
+                mu = tau_meas[j] / den
+            else:
+                mu = 1.0
+            w[W_MU + j] = mu
+            w[W_PREV_REQ + j] = pc[o + 4]
+            w[W_TI + j] = pc[o + 1]
+            w[W_WIN + j] = found + 1.0
+            w[W_C + j] = pc[O_GAIN] * mu * tau_meas[j]
+        n = int(pc[o + 2])
+        so = int(pc[o + 3])
+        s = t - w[W_TI + j]
+        c = w[W_C + j]
+        phi[j] = c * _shape_at(pc, so, n, delta, s, 0)
+        phi[2 + j] = c * _shape_at(pc, so, n, delta, s, 1)
+        phi[4 + j] = c * _shape_at(pc, so, n, delta, s, 2)
+
+
+@nb.njit(cache=True, inline="always")
+def slotine_li(l1, l2, kd1, kd2, d, x, qd1, qd2, vd1, vd2, ad1, ad2, out):
+    """Tracking torque M̂q̈_r + Ĉq̇_r + Ĝ + f̂ − K_D e (d = model dynamics at x, hipknee layout).
+
+    Writes out = [τ1, τ2, q̃1, q̃2, e1, e2] with q̃ = q − q_d and e = q̃̇ + Λq̃.
+    """
+    qt1 = x[0] - qd1
+    qt2 = x[1] - qd2
+    qtd1 = x[2] - vd1
+    qtd2 = x[3] - vd2
+    e1 = qtd1 + l1 * qt1
+    e2 = qtd2 + l2 * qt2
+    vr1 = vd1 - l1 * qt1
+    vr2 = vd2 - l2 * qt2
+    ar1 = ad1 - l1 * qtd1
+    ar2 = ad2 - l2 * qtd2
+    out[0] = d[0] * ar1 + d[1] * ar2 + d[3] * vr1 + d[4] * vr2 + d[7] + d[9] - kd1 * e1
+    out[1] = d[1] * ar1 + d[2] * ar2 + d[5] * vr1 + d[6] * vr2 + d[8] + d[10] - kd2 * e2
+    out[2] = qt1
+    out[3] = qt2
+    out[4] = e1
+    out[5] = e2
+
+
+@functools.lru_cache(maxsize=None)
+def make_law(estimate_kernel):
+    """The compiled Xu law for one τ̂_h estimator kernel (cached, so the trial kernel is reused)."""
+
+    @nb.njit(cache=False, inline="always")
+    def xu_law(pc, t, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
+        phi = stack_array(6)
+        th = stack_array(2)
+        track = stack_array(6)
+        estimate_kernel(pc, int(pc[O_EST]), t, x, th)
+        if pc[O_DEFORM] > 0.5:
+            deformation_update(pc, t, tau_meas, th, w, phi)
+        else:
+            for k in range(6):
+                phi[k] = 0.0
+        qd1 = r[0] + phi[0]
+        qd2 = r[1] + phi[1]
+        slotine_li(pc[O_LAM], pc[O_LAM + 1], pc[O_KD], pc[O_KD + 1], d, x, qd1, qd2, r[2] + phi[2],
+                   r[3] + phi[3], r[4] + phi[4], r[5] + phi[5], track)
+        comp = pc[O_COMP]
+        u1 = track[0] - comp * th[0]
+        u2 = track[1] - comp * th[1]
+        qt1 = track[2]
+        qt2 = track[3]
+        e1 = track[4]
+        e2 = track[5]
+        u[0] = u1
+        u[1] = u2
+        sig[0] = qd1
+        sig[1] = qd2
+        sig[2] = phi[0]
+        sig[3] = phi[1]
+        sig[4] = qt1
+        sig[5] = qt2
+        sig[6] = e1
+        sig[7] = e2
+        sig[8] = th[0]
+        sig[9] = th[1]
+        sig[10] = abs(tau_meas[0])
+        sig[11] = abs(tau_meas[1])
+        sig[12] = abs(phi[0])
+        sig[13] = abs(phi[1])
+        sig[14] = abs(tau_meas[0] * phi[0])
+        sig[15] = abs(tau_meas[1] * phi[1])
+        sig[16] = w[W_MU]
+        sig[17] = w[W_MU + 1]
+        sig[18] = u1 * u1 + u2 * u2
+        sig[19] = abs(qt1)
+        sig[20] = abs(qt2)
+
+    return xu_law
+
+
+# ---------------------------------------------------------------------------
+# Configuration and the controller object
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class XuGains:
+    """Gains of the Xu 2023 controller and its adaptation (§4–5). SI units.
+
+    The paper gives δ = 0.01 s and β = 1 only; every other value is a documented choice.
+    """
+
+    lam: tuple = field(default=(5.0, 5.0), metadata={"unit": "1/s", "source": "choice (Λ unstated)"})
+    KD0: tuple = field(default=(20.0, 20.0), metadata={"unit": "N m s/rad", "source": "choice; Fig. 7 starts near 20"})
+    compensation: float = field(default=1.0, metadata={"source": "eq. (17): weight on −τ̂_h (0 = none)"})
+    deformation: bool = True
+    delta: float = field(default=0.01, metadata={"unit": "s", "source": "Xu 2023 §5"})
+    norm: str = field(default="2", metadata={"source": "‖G‖ unstated; spectral norm"})
+    compliance_gain: float = field(default=1.0, metadata={"unit": "rad/(N m) per unit of δH1",
+                                                           "source": "explicit factor of eq. (10)"})
+    mu_mode: str = field(default="window", metadata={"source": "μ per window (pointwise is ill-posed)"})
+    mu_floor: float = field(default=1.0, metadata={"unit": "N m", "source": "choice"})
+    min_window: float = field(default=0.1, metadata={"unit": "s", "source": "shorter phases are not deformed"})
+    adapt: bool = True
+    tau_exp: float = field(default=0.1, metadata={"source": "eq. (22) read as a dimensionless expected change"})
+    omega_nom: float = field(default=0.5, metadata={"source": "choice"})
+    omega_max: float = field(default=0.9, metadata={"source": "|ω| < 1 (paper); clamp"})
+    u_floor: float = field(default=0.02, metadata={"source": "floor on participation u (the law divides by it)"})
+    KD_min: float = field(default=1.0, metadata={"unit": "N m s/rad", "source": "keeps K_D positive definite"})
+    e_star: float = field(default=0.1, metadata={"unit": "rad", "source": "e*, maximum allowable error (unstated)"})
+
+    def __post_init__(self):
+        for name in ("lam", "KD0"):
+            v = tuple(float(x) for x in getattr(self, name))
+            if len(v) != 2:
+                raise ConfigError(f"{name} must have 2 entries, got {v}")
+            for i, x in enumerate(v):
+                positive(f"{name}[{i}]", x)
+            object.__setattr__(self, name, v)
+        nonnegative("compensation", self.compensation)
+        positive("delta", self.delta)
+        choice("norm", self.norm, ("2", "fro", "max"))
+        nonnegative("compliance_gain", self.compliance_gain)
+        choice("mu_mode", self.mu_mode, tuple(MU_MODES))
+        positive("mu_floor", self.mu_floor)
+        nonnegative("min_window", self.min_window)
+        positive("tau_exp", self.tau_exp)
+        nonnegative("omega_nom", self.omega_nom)
+        if not 0.0 < self.omega_max < 1.0:
+            raise ConfigError(f"omega_max must lie in (0, 1), got {self.omega_max}")
+        positive("u_floor", self.u_floor)
+        positive("KD_min", self.KD_min)
+        positive("e_star", self.e_star)
+
+
+def gain_change_rate(u_prev, u_cur, *, tau_exp: float, omega_nom: float, u_floor: float, omega_max: float):
+    """ω_i of eq. (22) with u floored and ω clamped to ±omega_max. Returns (ω, clamped)."""
+    up = np.maximum(np.asarray(u_prev, float), u_floor)
+    uc = np.maximum(np.asarray(u_cur, float), u_floor)
+    diff = up - uc
+    omega = diff / tau_exp * (uc / up) ** np.sign(diff) * omega_nom
+    clipped = np.clip(omega, -omega_max, omega_max)
+    return clipped, clipped != omega
+
+
+def deformation_windows(reference_q, dt: float, delta: float, min_window: float):
+    """Flexion and extension phases of each joint of a sampled periodic reference.
+
+    ``reference_q`` is (n, 2) on a grid of step ``dt`` over one period. A phase is a
+    run of constant sign of the reference velocity; runs are cut at the period's
+    ends (each piece is its own window) and shortened to a multiple of δ. Returns
+    a list of (joint, t_start, duration).
+    """
+    q = np.asarray(reference_q, float)
+    v = np.gradient(q, dt, axis=0)
+    out = []
+    for j in range(q.shape[1]):
+        sgn = np.sign(v[:, j])
+        sgn[sgn == 0] = 1.0
+        edges = np.flatnonzero(np.diff(sgn) != 0) + 1
+        starts = np.r_[0, edges]
+        ends = np.r_[edges, len(sgn) - 1]
+        for a, b in zip(starts, ends):
+            t0 = a * dt
+            p = math.floor(round((b - a) * dt / delta, 9)) * delta
+            if p >= max(min_window, 4 * delta):
+                out.append((j, t0, p))
+    return out
+
+
+class XuController(Controller):
+    """Trajectory deformation + AAN with feedback-gain modification (Xu 2023 §3–4).
+
+    Parameters
+    ----------
+    model : HipKneeRobot
+        The controller's model of robot + leg (M̂, Ĉ, Ĝ, f̂); a mismatch with the plant is the
+        paper's model uncertainty.
+    reference : a reference with ``joint(t) -> (q, q̇, q̈)`` and ``period``
+        The task trajectory q_d* (the deformation windows come from it).
+    required_torque : callable(t) -> (n, 2)
+        τ_req, the torque the subject needs to do the task alone [N m] (for μ and u_i).
+    estimate : NoEstimate | TabulatedEstimate | ...
+        Source of τ̂_h in eq. (17) (the EMG-driven estimate in the full system).
+    gains : XuGains
+    """
+
+    signal_names = SIGNALS
+
+    def __init__(self, *, model, reference, required_torque, estimate=None, gains: XuGains | None = None):
+        self.model = model
+        self.reference = reference
+        self.required_torque = required_torque
+        self.estimate = estimate if estimate is not None else NoEstimate()
+        self.gains = gains if gains is not None else XuGains()
+        self._static = self._static_block()
+
+    def __repr__(self):
+        return f"XuController(gains={self.gains!r})"
+
+    @property
+    def kernels(self):
+        return make_law(self.estimate.kernel), zdot_none
+
+    def model_packed(self):
+        return self.model.packed()
+
+    def windows(self):
+        """The deformation windows [(joint, t_start, duration)] of the reference."""
+        g = self.gains
+        T = self.reference.period
+        t = np.arange(0.0, T + 0.5 * g.delta, g.delta)
+        q, _, _ = self.reference.joint(t)
+        return deformation_windows(q, g.delta, g.delta, g.min_window)
+
+    def _static_block(self) -> np.ndarray:
+        g = self.gains
+        wins = self.windows() if g.deformation else []
+        if len(wins) > MAX_WIN:
+            raise ConfigError(f"the reference has {len(wins)} deformation windows; at most {MAX_WIN} are supported")
+        table = np.zeros(MAX_WIN * WIN_W)
+        shapes = []
+        off = O_SHAPES
+        for k, (j, t0, p) in enumerate(wins):
+            from ..trajectories.deformation import DeformationShape
+
+            shape = DeformationShape(duration=p, delta=g.delta, norm=g.norm)
+            n = shape.h.shape[0]
+            tt = t0 + np.arange(n) * g.delta
+            req = float(np.mean(np.abs(self.required_torque(tt)[:, j])))
+            table[k * WIN_W:(k + 1) * WIN_W] = (j, t0, n, off, req)
+            shapes.append(np.concatenate([shape.h, shape.h_dot, shape.h_ddot]))
+            off += 3 * n
+        self._n_windows = len(wins)
+        return np.concatenate([table] + shapes)
+
+    def base_params(self) -> np.ndarray:
+        g = self.gains
+        head = np.zeros(O_WIN)
+        head[O_LAM:O_LAM + 2] = g.lam
+        head[O_KD:O_KD + 2] = g.KD0
+        head[O_COMP] = g.compensation
+        head[O_DEFORM] = 1.0 if g.deformation else 0.0
+        head[O_GAIN] = g.compliance_gain
+        head[O_FLOOR] = g.mu_floor
+        head[O_MU_MODE] = MU_MODES[g.mu_mode]
+        head[O_DELTA] = g.delta
+        head[O_NWIN] = self._n_windows
+        head[O_EST] = O_WIN + self._static.shape[0]
+        return np.concatenate([head, self._static, self.estimate.packed()])
+
+    def mean_required(self, dt: float = 1e-3) -> np.ndarray:
+        """Trial mean of |τ_req| per joint [N m] (the denominator of u_i)."""
+        t = np.arange(0.0, self.reference.period + 0.5 * dt, dt)
+        return np.mean(np.abs(self.required_torque(t)), axis=0)
+
+    def adapter(self, batch):
+        return _XuAdapter(self, batch)
+
+
+class _XuAdapter(Adapter):
+    def __init__(self, ctrl: XuController, batch: int):
+        self.ctrl = ctrl
+        self.batch = batch
+        g = ctrl.gains
+        self.KD = np.tile(np.asarray(g.KD0, float), (batch, 1))
+        self.omega = np.zeros((batch, 2))
+        self.clamps = np.zeros(batch)
+        self.req = ctrl.mean_required()
+        self.base = ctrl.base_params()
+
+    def participation(self, summary) -> np.ndarray:
+        """u_i = mean|τ_h| / mean|τ_req| per joint, (B, 2)."""
+        return summary.get("mean", "abs_tau_h1", "abs_tau_h2") / np.maximum(self.req, 1e-12)
+
+    def before_trial(self, i, history):
+        g = self.ctrl.gains
+        u_cur = np.zeros((self.batch, 2))
+        if len(history) >= 1:
+            u_cur = self.participation(history[-1])
+        if g.adapt and len(history) >= 2:
+            u_prev = self.participation(history[-2])
+            omega, clamped = gain_change_rate(u_prev, u_cur, tau_exp=g.tau_exp, omega_nom=g.omega_nom,
+                                              u_floor=g.u_floor, omega_max=g.omega_max)
+            KD = (1.0 + omega) * self.KD
+            KDc = np.maximum(KD, g.KD_min)
+            self.clamps += np.any(clamped | (KDc != KD), axis=1)
+            self.KD = KDc
+            self.omega = omega
+        pc = np.tile(self.base, (self.batch, 1))
+        pc[:, O_KD:O_KD + 2] = self.KD
+        return pc, {"KD1": self.KD[:, 0].copy(), "KD2": self.KD[:, 1].copy(), "omega1": self.omega[:, 0].copy(),
+                    "omega2": self.omega[:, 1].copy(), "u1_prev": u_cur[:, 0].copy(), "u2_prev": u_cur[:, 1].copy(),
+                    "clamps": self.clamps.copy()}
