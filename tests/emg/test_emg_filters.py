@@ -152,9 +152,10 @@ def test_notch_transient_decays_at_the_pole_radius_rate():
     use = (tc > 0.2) & (tc < 1.5)
     slope = np.polyfit(tc[use], db(peaks[use]), 1)[0]
     assert -slope == pytest.approx(notch_decay_rate(CFG), rel=0.02)
-    # still ≈ −46 dB after 1 s (independent check), at most −40 dB after the 40 dB settling time
+    # still ≈ −46 dB after 1 s (independent check; −44.7 dB here, peak over 1 s ± 20 ms),
+    # at most −40 dB after the 40 dB settling time
     at_1s = db(np.abs(y[int(0.98 * FS):int(1.02 * FS)]).max())
-    assert -50.0 < at_1s < -44.0
+    assert -49.0 < at_1s < -43.0
     ts = notch_settling_time(CFG, 40.0)
     assert ts == pytest.approx(0.88, abs=0.01)
     assert db(np.abs(y[int(ts * FS):]).max()) < -40.0
@@ -261,6 +262,16 @@ def test_offline_envelope_has_no_lag_and_the_causal_one_has_the_measured_lag(emg
 
     assert abs(lag_against_truth(p.offline(raw))) <= 2 / FS
     assert lag_against_truth(p.stream().process(raw)) == pytest.approx(envelope_lag(CFG), abs=3 / FS)
+
+
+def test_offline_envelope_is_unbiased_up_to_the_record_edges():
+    # even-reflection padding: the mean over the first / last 50 ms of 200 stationary records is
+    # the mid-record level (odd reflection, scipy's default, gives ≈ +5.5 %); SE ≈ 0.8 %
+    raw = synthesize_emg(np.full((200, int(2 * FS)), 0.5), SEMGModel(mains_amplitude=0.0, noise_rms=0.0), rng=9)
+    u = EMGProcessor(CFG).offline(raw) / (math.sqrt(2 / math.pi) * 0.25)
+    n = int(0.05 * FS)
+    assert u[:, :n].mean() == pytest.approx(1.0, abs=0.03)
+    assert u[:, -n:].mean() == pytest.approx(1.0, abs=0.03)
 
 
 # ---------------------------------------------------------------- normalisation and inputs

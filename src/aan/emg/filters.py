@@ -28,12 +28,18 @@ cutoff). :meth:`EMGProcessor.stream` returns an :class:`EMGStream`, causal (``so
 state carried between chunks): chunked processing equals one-chunk processing bit for bit. The
 causal envelope lags the zero-phase one by about the DC group delay of the envelope low-pass,
 1/(2π f_c sin(π/(2n))) for a Butterworth of order n (37.5 ms for n = 2, 69 ms for n = 4 at
-6 Hz); :func:`envelope_lag` measures it by cross-correlation.
+6 Hz; :func:`envelope_group_delay`), plus 1-5 ms; :func:`envelope_lag` measures it by
+cross-correlation: ≈ 39, 56, 73 ms for n = 2, 3, 4 (≈ 19 ms for n = 1, below its 26.5 ms
+group delay, because a first-order envelope leaks the rectified broadband noise).
 
 **Notch settling.** A Q = 30 notch has poles of radius r = 0.9949 at fs = 1024 Hz, so mains
 pickup that appears at the start of a stream (or at either edge of an offline record) decays
-only at −20 log10(r) · fs = 45.5 dB/s (:func:`notch_decay_rate`): still about −46 dB after 1 s.
-Discard the first :func:`notch_settling_time` seconds of a stream, or record margins.
+only at −20 log10(r) · fs = 45.5 dB/s (:func:`notch_decay_rate`): still ≈ −45 dB after 1 s.
+Discard the first :func:`notch_settling_time` seconds of a stream (0.88 s for 40 dB), or record
+margins: at the edges of an offline record the mains envelope reaches ≈ 0.5 of its unfiltered
+value 2M/π. In steady state the notch has a zero on the unit circle (< −100 dB at exactly
+50 Hz), but its stopband is narrow: ≥ 30 dB only within ±0.026 Hz, 12.6 dB at 50 ± 0.2 Hz,
+5.7 dB at ± 0.5 Hz — lower Q if the grid frequency drifts.
 """
 
 from __future__ import annotations
@@ -213,7 +219,7 @@ class EMGProcessor:
             r.setflags(write=False)
             self.mvc = r
         self.channels = None if self.mvc is None else self.mvc.size
-        # sosfiltfilt's own default padding of the front-end; the record must be longer
+        # scipy's default pad length, 3 (2 sections + 1) samples; the record must be longer
         self._front_pad = 3 * (2 * len(self._front) + 1)
         self._envelope_pad = math.ceil(_ENVELOPE_PAD_TIME_CONSTANTS * config.fs
                                        / (2.0 * math.pi * config.envelope_cutoff))
@@ -336,11 +342,11 @@ def envelope_lag(config: EMGFilterConfig = EMGFilterConfig(), *, seed: int = 0,
         raise ConfigError(f"duration must exceed 4 s, got {duration!r}")
     x = zero_phase[m:-m] - zero_phase[m:-m].mean()
     max_lag = int(0.5 * config.fs)
-    lags = np.arange(max_lag + 1)
-    xc = np.array([np.dot(x, causal[m + k:causal.size - m + k] - causal[m + k:causal.size - m + k].mean())
-                   for k in lags])
+    # xc[k] = Σ_i x[i] causal[m + k + i], k = 0..max_lag (x has zero mean, so the causal mean drops out)
+    xc = signal.correlate(causal[m:m + x.size + max_lag], x, mode="valid")
     k = int(np.argmax(xc))
+    peak = float(k)
     if 0 < k < max_lag:
         y0, y1, y2 = xc[k - 1:k + 2]
-        k = k + 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2)
-    return float(k / config.fs)
+        peak += 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2)
+    return peak / config.fs

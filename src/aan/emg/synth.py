@@ -44,6 +44,7 @@ def _per_channel_param(name: str, value, check) -> PerChannel:
 
 
 def _broadcast(name: str, value: PerChannel, channels: int) -> np.ndarray:
+    """A per-channel parameter as a (channels, 1) column."""
     a = np.atleast_1d(np.asarray(value, dtype=float))
     if a.size not in (1, channels):
         raise ConfigError(f"{name} has {a.size} entries for {channels} channels")
@@ -133,7 +134,8 @@ def _activations(name: str, a) -> np.ndarray:
     return a
 
 
-def synthesize_emg(activation, model: SEMGModel = SEMGModel(), *, rng: np.random.Generator | int) -> np.ndarray:
+def synthesize_emg(activation, model: SEMGModel = SEMGModel(), *,
+                   rng: np.random.Generator | int) -> np.ndarray:
     """Raw surface EMG [mV], shape (channels, samples), from activations sampled at ``model.fs``.
 
     Parameters
