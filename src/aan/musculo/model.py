@@ -1,0 +1,359 @@
+r"""Joint torques of the EMG-driven musculoskeletal model (Xu et al. 2023, eqs. (2)-(5)).
+
+.. math::
+    \tau_j = \sum_{m=1}^{M} F_{mt,m}\,\bigl(-\partial l_{mt,m}/\partial q_j\bigr),
+    \qquad j \in \{\text{hip flexion}, \text{knee flexion}\},
+
+over *all* muscles, positive = flexion. A muscle that shortens as the joint flexes
+(r = ∂l/∂q < 0) adds flexion torque, one that lengthens adds extension torque, so the
+sum is eq. (5)'s |Σ τ_agonist| − |Σ τ_antagonist| without fixed agonist/antagonist
+lists (which change sign with posture for some muscles). The printed eq. (5) writes
+τ_i = F r with the moment arm's sign left implicit; here the sign is explicit.
+
+Because the tendon is rigid and v_max does not depend on activation
+(:mod:`aan.musculo.hill`), the force is affine in activation at a fixed state:
+τ = α (B(q, q̇) a + τ_p(q, q̇)), with B [N m] the torque per unit activation and
+τ_p the passive torque. :meth:`MuscleModel.torque_matrix` returns both;
+:meth:`MuscleModel.activations_for_torque` (static optimisation, for virtual
+subjects) and :class:`aan.musculo.calibration.EMGTorqueEstimator` (eq. (6)) use it.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from scipy.optimize import lsq_linear
+
+from .._validate import ConfigError, choice, finite, positive
+from .channels import CHANNELS, channel_matrix
+from .geometry import MuscleGeometry, geometry_eval, load_geometry
+from .hill import mtu_force_parts, nb_mtu_force_parts
+from .parameters import MuscleParameters
+
+__all__ = ["MuscleModel", "muscle_torque", "MUSCLE_HEADER", "MUSCLE_STRIDE"]
+
+#: Header length and per-muscle stride of :meth:`MuscleModel.packed_muscles`.
+MUSCLE_HEADER = 8
+MUSCLE_STRIDE = 6
+
+
+@nb.njit(cache=True, inline="always")
+def muscle_torque(pg, pm, q_hip, q_knee, qd_hip, qd_knee, act, alpha, tau_out, l_scr, r_scr):
+    """Hip and knee flexion torques [N m] of all muscles; compiled, no allocation.
+
+    Parameters
+    ----------
+    pg : (P,) float64
+        Packed geometry (:meth:`MuscleGeometry.packed`, see :func:`geometry_eval`).
+    pm : (Q,) float64
+        Packed muscles (:meth:`MuscleModel.packed_muscles`): header
+        ``[M, γ, k_PE, ε0, A_f, f_len, 0, 0]`` (``MUSCLE_HEADER`` = 8), then per muscle m
+        at ``8 + 6 m``: ``[F0 [N], l0 [m], l_ts [m], h = l0 sin φ0 [m], v_max [m/s], φ0 [rad]]``.
+    q_hip, q_knee, qd_hip, qd_knee : float
+        Joint angles [rad] and velocities [rad/s], flexion positive.
+    act : (M,) float64
+        Muscle activations (not clipped; ≥ 0 expected).
+    alpha : float
+        Scale factor α of eq. (2).
+    tau_out : (2,) float64
+        Written: [τ_hip, τ_knee] [N m], flexion positive.
+    l_scr : (M,) float64, r_scr : (2 M,) float64
+        Scratch for the geometry (overwritten: l_mt [m], moment arms [m]).
+    """
+    geometry_eval(pg, q_hip, q_knee, l_scr, r_scr)
+    M = int(pm[0])
+    gamma = pm[1]
+    k_pe = pm[2]
+    eps0 = pm[3]
+    A_f = pm[4]
+    f_len = pm[5]
+    t0 = 0.0
+    t1 = 0.0
+    for m in range(M):
+        o = 8 + 6 * m
+        rh = r_scr[2 * m]
+        rk = r_scr[2 * m + 1]
+        fa, fp = nb_mtu_force_parts(l_scr[m], rh * qd_hip + rk * qd_knee, pm[o], pm[o + 1], pm[o + 2],
+                                    pm[o + 3], pm[o + 4], gamma, k_pe, eps0, A_f, f_len)
+        F = alpha * (act[m] * fa + fp)
+        t0 -= F * rh
+        t1 -= F * rk
+    tau_out[0] = t0
+    tau_out[1] = t1
+
+
+def _joint_array(name, x):
+    a = np.asarray(x, float)
+    if a.ndim == 1 and a.shape == (2,):
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise ConfigError(f"{name} must have shape (T, 2), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ConfigError(f"{name} must be finite")
+    return a
+
+
+class MuscleModel:
+    """The EMG-driven torque model: MyoLeg geometry + Hill muscles + EMG channel map.
+
+    Parameters
+    ----------
+    geometry : MuscleGeometry, optional
+        Default :func:`load_geometry()` (disk cache or MuJoCo).
+    parameters : MuscleParameters, optional
+        Default :meth:`MuscleParameters.default` for the geometry's muscles.
+    channels : tuple of str
+        EMG channel names (default :data:`CHANNELS`, the paper's 9 electrodes).
+    """
+
+    def __init__(self, geometry: MuscleGeometry | None = None, parameters: MuscleParameters | None = None,
+                 channels=CHANNELS):
+        self.geometry = load_geometry() if geometry is None else geometry
+        if not isinstance(self.geometry, MuscleGeometry):
+            raise ConfigError(f"geometry must be a MuscleGeometry, got {type(self.geometry).__name__}")
+        self.parameters = (MuscleParameters.default(self.geometry.muscles) if parameters is None
+                           else parameters)
+        if not isinstance(self.parameters, MuscleParameters):
+            raise ConfigError(f"parameters must be MuscleParameters, got {type(self.parameters).__name__}")
+        if self.parameters.names != self.geometry.muscles:
+            raise ConfigError(f"parameters.names {self.parameters.names} differ from the geometry's "
+                              f"muscles {self.geometry.muscles}")
+        self.channels = tuple(channels)
+        self.channel_map = channel_matrix(self.muscles, self.channels)
+
+    def __repr__(self):
+        return f"MuscleModel(muscles={len(self.muscles)}, channels={len(self.channels)}, grid={self.geometry.grid})"
+
+    @property
+    def muscles(self) -> tuple:
+        return self.geometry.muscles
+
+    @property
+    def n_muscles(self) -> int:
+        return len(self.muscles)
+
+    @property
+    def n_channels(self) -> int:
+        return len(self.channels)
+
+    # ------------------------------------------------------------------ packing
+    def packed_geometry(self) -> np.ndarray:
+        """Packed geometry for :func:`geometry_eval` / :func:`muscle_torque`."""
+        return self.geometry.packed()
+
+    def packed_muscles(self) -> np.ndarray:
+        """Packed Hill parameters for :func:`muscle_torque` (layout in its docstring)."""
+        p, k = self.parameters, self.parameters.constants
+        out = np.zeros(MUSCLE_HEADER + MUSCLE_STRIDE * p.n_muscles)
+        out[:6] = [p.n_muscles, k.gamma, k.k_pe, k.eps0, k.A_f, k.f_len]
+        rows = np.column_stack([p.F0, p.l0, p.l_ts, p.thickness, p.vmax, p.phi0])
+        out[MUSCLE_HEADER:] = rows.ravel()
+        return out
+
+    # ------------------------------------------------------------------ numpy API
+    def muscle_activations(self, act) -> np.ndarray:
+        """Muscle activations (T, M) from (T, M) muscle or (T, C) channel activations."""
+        a = np.asarray(act, float)
+        if a.ndim == 1:
+            a = a[None, :]
+        if a.ndim != 2 or a.shape[1] not in (self.n_muscles, self.n_channels):
+            raise ConfigError(f"activations must have shape (T, {self.n_muscles}) (muscles) or "
+                              f"(T, {self.n_channels}) (channels {self.channels}), got {np.shape(act)}")
+        if not np.all(np.isfinite(a)):
+            raise ConfigError("activations must be finite")
+        if np.any(a < 0):
+            raise ConfigError(f"activations must be >= 0, got min {a.min()!r}")
+        if a.shape[1] == self.n_channels and self.n_channels != self.n_muscles:
+            a = a @ self.channel_map.T
+        return a
+
+    def state(self, q, qd):
+        """Geometry along a trajectory: l_mt (T, M) [m], r (T, M, 2) [m], l̇_mt (T, M) [m/s]."""
+        q, qd = _joint_array("q", q), _joint_array("qd", qd)
+        if q.shape != qd.shape:
+            raise ConfigError(f"q and qd must have the same shape, got {q.shape} and {qd.shape}")
+        l, r = self.geometry.evaluate(q[:, 0], q[:, 1])
+        ldot = r[..., 0] * qd[:, 0:1] + r[..., 1] * qd[:, 1:2]
+        return l, r, ldot
+
+    def torque_matrix(self, q, qd, alpha: float = 1.0):
+        """Affine torque model τ = B a + τ_p at each sample.
+
+        Parameters
+        ----------
+        q, qd : (T, 2)
+            Joint angles [rad] and velocities [rad/s], [hip, knee], flexion positive.
+        alpha : float
+            Scale factor α of eq. (2) (multiplies B and τ_p).
+
+        Returns
+        -------
+        B : (T, 2, M) [N m]
+            Joint torque per unit muscle activation.
+        tau_p : (T, 2) [N m]
+            Passive joint torque (a = 0).
+        """
+        alpha = finite("alpha", alpha)
+        l, r, ldot = self.state(q, qd)
+        fa, fp = mtu_force_parts(l, ldot, self.parameters)
+        B = -alpha * np.moveaxis(r, 2, 1) * fa[:, None, :]
+        tau_p = -alpha * np.einsum("tmj,tm->tj", r, fp)
+        return B, tau_p
+
+    def muscle_forces(self, q, qd, act, alpha: float = 1.0) -> np.ndarray:
+        """F_mt (T, M) [N] of eq. (2)."""
+        alpha = finite("alpha", alpha)
+        a = self.muscle_activations(act)
+        l, r, ldot = self.state(q, qd)
+        if a.shape[0] != l.shape[0]:
+            raise ConfigError(f"activations have {a.shape[0]} samples, q has {l.shape[0]}")
+        fa, fp = mtu_force_parts(l, ldot, self.parameters)
+        return alpha * (a * fa + fp)
+
+    def torque(self, q, qd, act, alpha: float = 1.0) -> np.ndarray:
+        """Hip and knee flexion torques (T, 2) [N m] (eq. (5) over all muscles).
+
+        Parameters
+        ----------
+        q, qd : (T, 2)
+            Joint angles [rad] and velocities [rad/s].
+        act : (T, M) or (T, C)
+            Muscle activations, or channel activations mapped by :attr:`channel_map`.
+        alpha : float
+            Scale factor α of eq. (2).
+        """
+        B, tau_p = self.torque_matrix(q, qd, alpha)
+        a = self.muscle_activations(act)
+        if a.shape[0] != B.shape[0]:
+            raise ConfigError(f"activations have {a.shape[0]} samples, q has {B.shape[0]}")
+        return np.einsum("tjm,tm->tj", B, a) + tau_p
+
+    def activations_for_torque(self, q, qd, tau_target, *, alpha: float = 1.0, level: str = "muscle",
+                               residual_weight: float = 1e4, upper: float = 1.0, method: str = "dual"):
+        r"""Static optimisation: activations that produce ``tau_target`` with least Σ a².
+
+        Per sample, :math:`\min_{0 \le a \le u} \sum a^2 + w \lVert B a + \tau_p - \tau^* \rVert^2`
+        (a strictly convex QP; B, τ_p from :meth:`torque_matrix`).
+
+        ``method="bvls"`` solves each sample as the bounded least-squares problem
+        :math:`[\sqrt w B;\ I]\, a \approx [\sqrt w (\tau^* - \tau_p);\ 0]` with
+        ``scipy.optimize.lsq_linear(method="bvls")`` (~0.2-0.4 ms per sample).
+        ``method="dual"`` (default) solves the same QP through its 2-D dual,
+        :math:`\min_\lambda \lVert\lambda\rVert^2/(2w) + \sum_m \psi(B_m^\top\lambda) - b^\top\lambda`,
+        :math:`a = \Pi_{[0,u]}(B^\top\lambda)`, by a damped semismooth Newton iteration vectorised
+        over samples (the dual is a piecewise-quadratic, strongly convex function of 2
+        variables); samples that do not converge in 60 iterations fall back to bvls.
+        Both give the same minimiser (tested). Unreachable targets give the
+        least-residual activations (check the returned torque).
+
+        Parameters
+        ----------
+        q, qd, tau_target : (T, 2)
+            Joint angles [rad], velocities [rad/s], target torques [N m].
+        alpha : float
+            Scale factor α of eq. (2).
+        level : {"muscle", "channel"}
+            Optimise the M muscle activations, or the C channel activations (muscle
+            activations constrained to ``channel_map @ a_channel``).
+        residual_weight : float
+            w [1/(N m)²]; large values enforce the torque.
+        upper : float
+            Upper activation bound (1 = maximal activation).
+        method : {"dual", "bvls"}
+
+        Returns
+        -------
+        a : (T, M) or (T, C)
+        """
+        level = choice("level", level, ("muscle", "channel"))
+        method = choice("method", method, ("dual", "bvls"))
+        w = positive("residual_weight", residual_weight)
+        upper = positive("upper", upper)
+        tau_target = _joint_array("tau_target", tau_target)
+        B, tau_p = self.torque_matrix(q, qd, alpha)
+        if tau_target.shape[0] != B.shape[0]:
+            raise ConfigError(f"tau_target has {tau_target.shape[0]} samples, q has {B.shape[0]}")
+        if level == "channel":
+            B = B @ self.channel_map
+        b = tau_target - tau_p
+        if method == "dual":
+            a, todo = _box_qp_dual(B, b, w, upper)
+        else:
+            a, todo = np.zeros((B.shape[0], B.shape[2])), np.arange(B.shape[0])
+        if todo.size:
+            a[todo] = _box_qp_bvls(B[todo], b[todo], w, upper)
+        return np.clip(a, 0.0, upper)
+
+
+def _box_qp_bvls(B, b, w, upper):
+    """min Σa² + w|B a − b|², 0 ≤ a ≤ upper, per sample, by lsq_linear(bvls)."""
+    T, _, n = B.shape
+    sw = np.sqrt(w)
+    lhs = np.zeros((2 + n, n))
+    lhs[2:] = np.eye(n)
+    rhs = np.zeros(2 + n)
+    a = np.empty((T, n))
+    for t in range(T):
+        lhs[:2] = sw * B[t]
+        rhs[:2] = sw * b[t]
+        a[t] = lsq_linear(lhs, rhs, bounds=(0.0, upper), method="bvls").x
+    return a
+
+
+def _box_qp_dual(B, b, w, upper, iters=60, tol=1e-8):
+    """Same QP via its dual in λ ∈ R², vectorised semismooth Newton with exact line search.
+
+    The dual φ(λ) = |λ|²/(2w) + Σ_m ψ(B_mᵀλ) − bᵀλ, ψ(s) = ∫Π_[0,u](s) ds, is strongly
+    convex and piecewise quadratic; its gradient F(λ) = λ/w + B Π(Bᵀλ) − b is
+    piecewise linear. Each iteration takes the Newton direction of the current piece
+    and the exact minimiser of φ along it (the 1-D derivative is piecewise linear
+    with kinks where a muscle enters or leaves its bounds).
+    Returns (a (T, n), indices of samples that did not converge).
+    """
+    T, _, n = B.shape
+    eye = np.eye(2)
+    scale = 1.0 + np.abs(b).max(axis=1)
+    lam = np.linalg.solve(np.einsum("tim,tjm->tij", B, B) + eye / w, b[..., None])[..., 0]
+    for _ in range(iters):
+        s = np.einsum("tjm,tj->tm", B, lam)
+        a = np.clip(s, 0.0, upper)
+        F = lam / w + np.einsum("tjm,tm->tj", B, a) - b
+        act = np.abs(F).max(axis=1) > tol * scale
+        if not act.any():
+            break
+        idx = np.flatnonzero(act)
+        Bi, si, li, bi = B[idx], s[idx], lam[idx], b[idx]
+        free = ((si > 0.0) & (si < upper)).astype(float)
+        J = np.einsum("tim,tm,tjm->tij", Bi, free, Bi) + eye / w
+        d = -np.linalg.solve(J, F[idx][..., None])[..., 0]
+        lam[idx] = li + _exact_step(Bi, bi, li, si, d, w, upper)[:, None] * d
+    s = np.einsum("tjm,tj->tm", B, lam)
+    a = np.clip(s, 0.0, upper)
+    F = lam / w + np.einsum("tjm,tm->tj", B, a) - b
+    done = np.abs(F).max(axis=1) <= tol * scale
+    return a, np.flatnonzero(~done)
+
+
+def _exact_step(B, b, lam, s, d, w, upper):
+    """argmin_t≥0 φ(λ + t d) for each sample (g(t) = dφ/dt is piecewise linear, increasing)."""
+    c = np.einsum("tjm,tj->tm", B, d)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kinks = np.concatenate([-s / c, (upper - s) / c], axis=1)
+    kinks[~np.isfinite(kinks) | (kinks <= 0.0)] = np.inf
+    kinks.sort(axis=1)
+    last = np.where(np.isfinite(kinks), kinks, 0.0).max(axis=1)
+    pts = np.concatenate([np.zeros((len(s), 1)), kinks, (last + 2.0)[:, None]], axis=1)
+    pts = np.where(np.isfinite(pts), pts, (last + 1.0)[:, None])
+    dd = np.einsum("tj,tj->t", d, d) / w
+    base = np.einsum("tj,tj->t", d, lam) / w - np.einsum("tj,tj->t", b, d)
+    proj = np.clip(s[:, None, :] + pts[..., None] * c[:, None, :], 0.0, upper)
+    g = base[:, None] + pts * dd[:, None] + np.einsum("tm,tkm->tk", c, proj)
+    pos = g >= 0.0
+    k = np.where(pos.any(axis=1), pos.argmax(axis=1), pts.shape[1] - 1)
+    k = np.maximum(k, 1)
+    rows = np.arange(len(s))
+    t0, t1 = pts[rows, k - 1], pts[rows, k]
+    g0, g1 = g[rows, k - 1], g[rows, k]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(g1 > g0, t0 - g0 * (t1 - t0) / (g1 - g0), t1)
+    return np.where(np.isfinite(t) & (t > 0.0), t, 1.0)
