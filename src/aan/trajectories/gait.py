@@ -18,10 +18,9 @@ No digitisation from figures was done.
 The angles follow the Conventional Gait Model: hip flexion is the thigh relative to the pelvis,
 knee flexion the shank relative to the thigh, flexion positive. Mean curves (self-selected
 speed): hip 35.8° at initial contact, −5.8° at 52 % (peak extension), 36.7° at 90 % (range
-42.5°); knee 5.6° at initial contact, 19.2° loading-response peak at 12 %, 59.1° swing peak at
-72 % (range 55.1°). The subjects are typically developing children; their sagittal hip and knee
-patterns at self-selected speed are close to adult normative curves (e.g. Winter's knee swing
-peak of about 60–65° in adults is a few degrees higher).
+42.5°); knee 5.6° at initial contact, 19.3° loading-response peak at 12 %, 59.1° swing peak at
+72 % (range 55.1°). The subjects are typically developing children (the paper's cohort), not
+adults; the sagittal hip and knee patterns have the same shape as adult normative curves.
 
 Cycle closure: the published 0 % and 100 % means differ by 0.37° (hip) and 0.18° (knee); both
 ends are replaced by their average so that the periodic interpolant is well defined.
@@ -37,8 +36,8 @@ tabulated (q, q̇, q̈) at the knots.
 Period
 ------
 Xu 2023 does not state the duration of a training gait cycle. The default, T = 5 s, is a slow
-rehabilitation cadence (the subject's leg is driven through one stride in 5 s, about 2.5× slower
-than free walking); it is a parameter.
+rehabilitation cadence (one stride in 5 s, four to five times slower than free walking, whose
+stride lasts about 1–1.2 s); it is a parameter.
 """
 
 from __future__ import annotations
