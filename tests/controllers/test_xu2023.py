@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 from aan.controllers.admittance import AdmittanceController, AdmittanceGains
-from aan.controllers.xu2023 import (TabulatedEstimate, XuController, XuGains, deformation_windows,
-                                    gain_change_rate)
+from aan.controllers.xu2023 import TabulatedEstimate, XuController, XuGains, gain_change_rate, task_windows
 from aan.patients import ConstantTorque
 from aan.robots.hipknee import HipKneeRobot
 from aan.sim import SimOptions, simulate
@@ -83,14 +82,17 @@ def test_admittance_settles_at_tau_over_Kd_plus_the_loop_offset():
                                atol=3e-4)
 
 
-def test_deformation_windows_follow_the_velocity_sign():
-    t = np.arange(0, 4.0 + 1e-9, 0.01)
-    q = np.stack([np.sin(2 * np.pi * t / 4), np.cos(2 * np.pi * t / 4)], axis=1)
-    wins = deformation_windows(q, 0.01, 0.01, 0.1)
-    hip = [(t0, p) for j, t0, p in wins if j == 0]
-    # sin rises on [0, 1), falls on [1, 3), rises on [3, 4]
-    assert [t0 for t0, _ in hip] == pytest.approx([0.0, 1.0, 3.0], abs=0.011)
-    assert [p for _, p in hip] == pytest.approx([1.0, 2.0, 1.0], abs=0.011)
+def test_task_windows_tile_each_joint_and_skip_the_straddling_one():
+    ref = Sinusoid(period=4.0, amp=(0.3, 0.4), offset=(0.2, 0.5), phase=(0.3, 1.0))
+    wins = task_windows(ref, 3, 0.01)
+    for j in range(2):
+        w = [(t0, p) for jj, t0, p in wins if jj == j]
+        # two phases per cycle; the one crossing the task's end is dropped
+        assert len(w) in (5, 6)
+        for (a, pa), (b, _) in zip(w, w[1:]):
+            assert a + pa == pytest.approx(b, abs=1e-9)   # consecutive phases meet
+        assert all(t0 >= 0 and t0 + p <= 12.0 + 1e-9 for t0, p in w)
+        assert sum(p for _, p in w[:2]) == pytest.approx(4.0, abs=1e-9)
 
 
 def test_bad_gains_name_the_field():
@@ -100,3 +102,41 @@ def test_bad_gains_name_the_field():
         XuGains(norm="nuclear")
     with pytest.raises(ValueError, match="estimate table"):
         TabulatedEstimate(0.01, np.zeros((5, 3)))
+
+
+@pytest.mark.parametrize("mu_mode,req,mu_expect,cycles", [("one", 1.0, 1.0, 1), ("window", 4.0, 0.5, 2)])
+def test_closed_loop_deformation_is_c_times_the_window_shape(mu_mode, req, mu_expect, cycles):
+    """Constant τ_h, exact model and estimate: q follows q_d* + Φ exactly, Φ = gain·μ·τ_h·h(t − t_i).
+
+    Windowed μ: τ_h = 2 N m over a required torque of 4 N m gives μ = 0.5 from each joint's
+    second window on (the first has no previous window: μ = 0).
+    """
+    from aan.trajectories.deformation import DeformationShape
+    from aan.trajectories.gait import GaitReference
+
+    robot = HipKneeRobot()
+    ref = GaitReference(period=4.0)
+    tau = np.array([2.0, 2.0])
+    g = XuGains(adapt=False, mu_mode=mu_mode, compliance_gain=0.5)
+    ctrl = XuController(model=robot, reference=ref, required_torque=lambda t: np.full((np.size(t), 2), req),
+                        estimate=TabulatedEstimate(1.0, np.tile(tau, (10, 1))), gains=g, cycles=cycles)
+    res = run(ctrl, ref, ConstantTorque(tau), period=ctrl.task_period)
+    t = res.time
+    wins = ctrl.windows()
+    for j in range(2):
+        phi = res.signal(f"phi{j + 1}", 0)
+        expect = np.zeros_like(t)
+        first = True
+        for jj, t0, p in wins:
+            if jj != j:
+                continue
+            mu = mu_expect if (mu_mode == "one" or not first) else 0.0
+            first = False
+            h, _, _ = DeformationShape(p, 0.01).evaluate(t - t0)
+            inside = (t >= t0) & (t < t0 + p)
+            expect[inside] = (0.5 * mu * tau[j] * h)[inside]
+        np.testing.assert_allclose(phi, expect, atol=1e-9)
+        assert np.max(np.abs(expect)) > 1e-3
+        q = res.signal(f"q{j + 1}", 0)
+        qdes = res.signal(f"qd_des{j + 1}", 0)
+        assert np.max(np.abs(q - qdes)) < 1e-7

@@ -16,7 +16,7 @@ deformation windows [t_i, t_i + p]. With β = 1 the window's shape is fixed,
 h = δ H 1 [1/(N m)·rad with the explicit gain], so Φ(t) = c h(t − t_i) with the
 scalar c = gain · μ · τ_h(t_i) latched at the window start. Windows are the
 flexion and extension phases of each joint's reference (four updates per gait
-cycle, §5), precomputed from the reference.
+cycle, §5), precomputed from the reference; a task is ``cycles`` gait cycles.
 
 The assistance level μ = τ_h/τ̂_h is ill-posed pointwise (τ̂_h crosses zero in
 gait). The default reading is per window: μ = clip(mean|τ_h| / max(mean|τ_req|,
@@ -48,6 +48,7 @@ import numpy as np
 from .._validate import ConfigError, choice, finite, nonnegative, positive
 from ..sim._stack import stack_array
 from ..sim.components import Adapter, Controller, zdot_none
+from ..trajectories.deformation import DeformationShape, deformation_eval, phase_windows
 
 # ---------------------------------------------------------------------------
 # Parameter layout of the law (pc). Window table then shape tables then the estimator block.
@@ -62,7 +63,8 @@ O_MU_MODE = 8        # 0 windowed, 1 pointwise (paper-literal), 2 fixed μ = 1
 O_DELTA = 9          # δ [s]
 O_NWIN = 10          # number of windows
 O_EST = 11           # offset of the estimator block
-O_WIN = 12           # window table: MAX_WIN rows of (joint, t_start, n_points, shape offset, mean|τ_req|)
+O_TRIAL = 12         # the task index (the adapter writes it; estimators read it)
+O_WIN = 13           # window table: MAX_WIN rows of (joint, t_start, n_points, shape offset, mean|τ_req|)
 MAX_WIN = 16
 WIN_W = 5
 O_SHAPES = O_WIN + MAX_WIN * WIN_W
@@ -85,16 +87,17 @@ SIGNALS = ("qd_des1", "qd_des2", "phi1", "phi2", "qt1", "qt2", "e1", "e2", "tau_
 
 
 # ---------------------------------------------------------------------------
-# Human-torque estimates τ̂_h used by the law: est(pc, off, t, x, out)
+# Human-torque estimates τ̂_h used by the law: est(pc, off, t, trial, x, out), reading their
+# block of pc from ``off`` on; ``trial`` is the task index.
 # ---------------------------------------------------------------------------
 @nb.njit(cache=True, inline="always")
-def _no_estimate(pc, off, t, x, out):
+def _no_estimate(pc, off, t, trial, x, out):
     out[0] = 0.0
     out[1] = 0.0
 
 
 @nb.njit(cache=True, inline="always")
-def _tabulated_estimate(pc, off, t, x, out):
+def _tabulated_estimate(pc, off, t, trial, x, out):
     """Linear interpolation of a torque table [dt, n, τ1..., τ2...] at time t (held at the ends)."""
     dt = pc[off]
     n = int(pc[off + 1])
@@ -140,19 +143,6 @@ class TabulatedEstimate:
 # ---------------------------------------------------------------------------
 # The law
 # ---------------------------------------------------------------------------
-@nb.njit(cache=True, inline="always")
-def _shape_at(pc, off, n, delta, s, j):
-    """Linear interpolation of the j-th table (0 = h, 1 = ḣ, 2 = ḧ) of a window shape at s ∈ [0, (n−1)δ]."""
-    x = s / delta
-    if x <= 0.0:
-        return pc[off + j * n]
-    if x >= n - 1:
-        return pc[off + j * n + n - 1]
-    i = int(x)
-    a = x - i
-    return (1 - a) * pc[off + j * n + i] + a * pc[off + j * n + i + 1]
-
-
 @nb.njit(cache=True, inline="always")
 def deformation_update(pc, t, tau_meas, tau_hat, w, phi):
     """Deformation Φ, Φ̇, Φ̈ per joint at t (written to phi[0:6] as [Φ1, Φ2, Φ̇1, Φ̇2, Φ̈1, Φ̈2]).
@@ -212,9 +202,10 @@ def deformation_update(pc, t, tau_meas, tau_hat, w, phi):
         so = int(pc[o + 3])
         s = t - w[W_TI + j]
         c = w[W_C + j]
-        phi[j] = c * _shape_at(pc, so, n, delta, s, 0)
-        phi[2 + j] = c * _shape_at(pc, so, n, delta, s, 1)
-        phi[4 + j] = c * _shape_at(pc, so, n, delta, s, 2)
+        h, hd, hdd = deformation_eval(pc, so, n, delta, s)
+        phi[j] = c * h
+        phi[2 + j] = c * hd
+        phi[4 + j] = c * hdd
 
 
 @nb.njit(cache=True, inline="always")
@@ -250,7 +241,7 @@ def make_law(estimate_kernel):
         phi = stack_array(6)
         th = stack_array(2)
         track = stack_array(6)
-        estimate_kernel(pc, int(pc[O_EST]), t, x, th)
+        estimate_kernel(pc, int(pc[O_EST]), t, int(pc[O_TRIAL]), x, th)
         if pc[O_DEFORM] > 0.5:
             deformation_update(pc, t, tau_meas, th, w, phi)
         else:
@@ -314,7 +305,6 @@ class XuGains:
                                                            "source": "explicit factor of eq. (10)"})
     mu_mode: str = field(default="window", metadata={"source": "μ per window (pointwise is ill-posed)"})
     mu_floor: float = field(default=1.0, metadata={"unit": "N m", "source": "choice"})
-    min_window: float = field(default=0.1, metadata={"unit": "s", "source": "shorter phases are not deformed"})
     adapt: bool = True
     tau_exp: float = field(default=0.1, metadata={"source": "eq. (22) read as a dimensionless expected change"})
     omega_nom: float = field(default=0.5, metadata={"source": "choice"})
@@ -337,7 +327,6 @@ class XuGains:
         nonnegative("compliance_gain", self.compliance_gain)
         choice("mu_mode", self.mu_mode, tuple(MU_MODES))
         positive("mu_floor", self.mu_floor)
-        nonnegative("min_window", self.min_window)
         positive("tau_exp", self.tau_exp)
         nonnegative("omega_nom", self.omega_nom)
         if not 0.0 < self.omega_max < 1.0:
@@ -357,29 +346,24 @@ def gain_change_rate(u_prev, u_cur, *, tau_exp: float, omega_nom: float, u_floor
     return clipped, clipped != omega
 
 
-def deformation_windows(reference_q, dt: float, delta: float, min_window: float):
-    """Flexion and extension phases of each joint of a sampled periodic reference.
+def task_windows(reference, cycles: int, delta: float, samples: int = 4000):
+    """Deformation windows [(joint, t_start, duration)] of a task of ``cycles`` gait cycles.
 
-    ``reference_q`` is (n, 2) on a grid of step ``dt`` over one period. A phase is a
-    run of constant sign of the reference velocity; runs are cut at the period's
-    ends (each piece is its own window) and shortened to a multiple of δ. Returns
-    a list of (joint, t_start, duration).
+    The flexion and extension phases of each joint (two per joint, four updates per gait
+    cycle, §5; :func:`aan.trajectories.deformation.phase_windows`) repeated over the task; a
+    window that straddles the task's start or end is left undeformed, so Φ vanishes at
+    the task boundaries.
     """
-    q = np.asarray(reference_q, float)
-    v = np.gradient(q, dt, axis=0)
+    T = reference.period
+    t = np.arange(samples) * (T / samples)
+    q, qd, _ = reference.joint(t)
     out = []
-    for j in range(q.shape[1]):
-        sgn = np.sign(v[:, j])
-        sgn[sgn == 0] = 1.0
-        edges = np.flatnonzero(np.diff(sgn) != 0) + 1
-        starts = np.r_[0, edges]
-        ends = np.r_[edges, len(sgn) - 1]
-        for a, b in zip(starts, ends):
-            t0 = a * dt
-            p = math.floor(round((b - a) * dt / delta, 9)) * delta
-            if p >= max(min_window, 4 * delta):
-                out.append((j, t0, p))
-    return out
+    for c in range(cycles):
+        for w in phase_windows(q, T, delta=delta, qdot=qd):
+            t0 = c * T + w.start
+            if t0 + w.duration <= cycles * T + 1e-9:
+                out.append((w.joint, t0, w.duration))
+    return sorted(out, key=lambda x: (x[1], x[0]))
 
 
 class XuController(Controller):
@@ -401,9 +385,13 @@ class XuController(Controller):
 
     signal_names = SIGNALS
 
-    def __init__(self, *, model, reference, required_torque, estimate=None, gains: XuGains | None = None):
+    def __init__(self, *, model, reference, required_torque, estimate=None, gains: XuGains | None = None,
+                 cycles: int = 1):
         self.model = model
         self.reference = reference
+        if not isinstance(cycles, (int, np.integer)) or cycles < 1:
+            raise ConfigError(f"cycles (gait cycles per task) must be an integer >= 1, got {cycles!r}")
+        self.cycles = int(cycles)
         self.required_torque = required_torque
         self.estimate = estimate if estimate is not None else NoEstimate()
         self.gains = gains if gains is not None else XuGains()
@@ -419,13 +407,14 @@ class XuController(Controller):
     def model_packed(self):
         return self.model.packed()
 
+    @property
+    def task_period(self) -> float:
+        """Duration of one task (trial) [s]: ``cycles`` reference periods."""
+        return self.cycles * self.reference.period
+
     def windows(self):
-        """The deformation windows [(joint, t_start, duration)] of the reference."""
-        g = self.gains
-        T = self.reference.period
-        t = np.arange(0.0, T + 0.5 * g.delta, g.delta)
-        q, _, _ = self.reference.joint(t)
-        return deformation_windows(q, g.delta, g.delta, g.min_window)
+        """The deformation windows [(joint, t_start, duration)] of one task."""
+        return task_windows(self.reference, self.cycles, self.gains.delta)
 
     def _static_block(self) -> np.ndarray:
         g = self.gains
@@ -436,14 +425,12 @@ class XuController(Controller):
         shapes = []
         off = O_SHAPES
         for k, (j, t0, p) in enumerate(wins):
-            from ..trajectories.deformation import DeformationShape
-
-            shape = DeformationShape(duration=p, delta=g.delta, norm=g.norm)
-            n = shape.h.shape[0]
+            shape = DeformationShape(p, g.delta, norm=g.norm)
+            n = shape.n
             tt = t0 + np.arange(n) * g.delta
             req = float(np.mean(np.abs(self.required_torque(tt)[:, j])))
             table[k * WIN_W:(k + 1) * WIN_W] = (j, t0, n, off, req)
-            shapes.append(np.concatenate([shape.h, shape.h_dot, shape.h_ddot]))
+            shapes.append(shape.packed())
             off += 3 * n
         self._n_windows = len(wins)
         return np.concatenate([table] + shapes)
@@ -465,7 +452,7 @@ class XuController(Controller):
 
     def mean_required(self, dt: float = 1e-3) -> np.ndarray:
         """Trial mean of |τ_req| per joint [N m] (the denominator of u_i)."""
-        t = np.arange(0.0, self.reference.period + 0.5 * dt, dt)
+        t = np.arange(0.0, self.task_period + 0.5 * dt, dt)
         return np.mean(np.abs(self.required_torque(t)), axis=0)
 
     def adapter(self, batch):
@@ -503,6 +490,7 @@ class _XuAdapter(Adapter):
             self.omega = omega
         pc = np.tile(self.base, (self.batch, 1))
         pc[:, O_KD:O_KD + 2] = self.KD
+        pc[:, O_TRIAL] = i
         return pc, {"KD1": self.KD[:, 0].copy(), "KD2": self.KD[:, 1].copy(), "omega1": self.omega[:, 0].copy(),
                     "omega2": self.omega[:, 1].copy(), "u1_prev": u_cur[:, 0].copy(), "u2_prev": u_cur[:, 1].copy(),
                     "clamps": self.clamps.copy()}
