@@ -153,3 +153,64 @@ def test_paper_fast_loop_gain_is_unstable_without_learning():
     n = len(defl) // 4
     assert defl[-n:].max() > 5 * defl[:n].max()
     assert res.signal("cart_err", 0)[-n:].max() > 0.1  # > 10 cm off the path by the end
+
+
+# ---------------------------------------------------------------------------
+# learning rates: the memory factor 1/(1 + (1+γ)Q) of the exact update
+# ---------------------------------------------------------------------------
+@given(prev=finite, q=st.floats(1e-3, 100.0), g=st.floats(-0.99, 0.99), target=finite)
+def test_exact_update_splits_into_memory_and_current_instant(prev, q, g, target):
+    """X = m X(t−T) + m Q target with m = 1/(1 + (1+γ)Q) (the closed form of eq. (30) solved exactly)."""
+    m = float(han2023.memory_factor(g, q))
+    assert m == pytest.approx(1.0 / (1.0 + (1.0 + g) * q), rel=1e-15)
+    assert _learn(prev, q, g, target) == pytest.approx(m * prev + m * q * target, rel=1e-9, abs=1e-9)
+
+
+def test_paper_rates_are_an_instantaneous_gain_and_the_memory_preset_carries_over():
+    """Q = 50/10/20 (γ = 0): the previous operation keeps 2.0 / 9.1 / 4.8 % and the current instant 98 / 91 / 95 %;
+    the memory preset (the paper's / 100) keeps 67 / 91 / 83 %."""
+    paper, memory = han2023.LEARNING_RATES["paper"], han2023.LEARNING_RATES["memory"]
+    m_paper = [float(han2023.memory_factor(0.0, paper[k][0])) for k in ("Q_K", "Q_D", "Q_tau")]
+    m_mem = [float(han2023.memory_factor(0.0, memory[k][0])) for k in ("Q_K", "Q_D", "Q_tau")]
+    np.testing.assert_allclose(m_paper, [1 / 51, 1 / 11, 1 / 21], rtol=1e-14)
+    np.testing.assert_allclose(m_mem, [1 / 1.5, 1 / 1.1, 1 / 1.2], rtol=1e-14)
+    assert 1 - m_paper[0] == pytest.approx(0.980, abs=1e-3)
+    assert all(0.05 <= memory[k][0] <= 1.0 for k in memory)
+    g = HanGains.with_rates("memory", lam=5.0)
+    assert (g.Q_K, g.Q_D, g.Q_tau, g.lam) == ((0.5, 0.5), (0.1, 0.1), (0.2, 0.2), 5.0)
+    assert HanGains.with_rates("paper") == HanGains()
+
+
+def test_named_rates_and_explicit_rates_exclude_each_other():
+    from aan._validate import ConfigError
+
+    with pytest.raises(ConfigError, match="Q_tau"):
+        HanGains.with_rates("memory", Q_tau=(1.0, 1.0))
+    with pytest.raises(ConfigError, match="learning_rates"):
+        HanGains.with_rates("fast")
+
+
+@pytest.mark.parametrize("rates", ["paper", "memory"])
+def test_learned_profile_carries_over_with_the_predicted_weight(rates):
+    """In a simulated Case I, each sample of τ(t) in operation i is m·τ_{i−1}(t) + m·Q_τ·ε_i(t), m = 1/(1+(1+γ_i)Q_τ),
+    exactly (the engine's learned-profile mechanism and eq. (30)); with the memory preset the carried part
+    m·τ_{i−1} is about half of τ and growing, with the paper's rates a few per cent."""
+    from aan.scenarios import get
+
+    sc = get("han2023/case1")
+    run, = sc.runs({"operations": 4, "record_every": 1, "learning_rates": rates})
+    res = run.execute()
+    gam = res.record("gamma")[:, 0]
+    Q = run.controller.gains.Q_tau
+    carried = []
+    for i in range(2, 4):  # operation 1 learns nothing (eq. (31)); 2 carries zero; 3 and 4 carry
+        for j in (1, 2):
+            tau, tau_prev = res.signal(f"tau{j}", i), res.signal(f"tau{j}", i - 1)
+            eps = res.signal(f"eps{j}", i)
+            m = float(han2023.memory_factor(gam[i], Q[j - 1]))
+            np.testing.assert_allclose(tau, m * tau_prev + m * Q[j - 1] * eps, rtol=1e-10, atol=1e-12)
+            carried.append(np.abs(m * tau_prev).sum() / np.abs(tau).sum())
+    if rates == "memory":
+        assert min(carried) > 0.4  # 0.48 in operation 3, 0.64 in operation 4
+    else:
+        assert max(carried) < 0.1  # 0.065 and 0.083

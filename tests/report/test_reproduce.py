@@ -17,7 +17,8 @@ def _check(out, ids):
         assert sid in metrics
         for variant, runs in metrics[sid].items():
             for run, rows in runs.items():
-                assert all(len(r["error_end"]) == 2 for r in rows)
+                key = "cartesian_error_mean" if sid.startswith("han2023") else "error_end"
+                assert rows and all(key in r for r in rows)
     pngs = list(out.rglob("figure.png"))
     assert pngs and all(p.stat().st_size > 5000 for p in pngs)
     for p in out.rglob("*_trials.parquet"):
@@ -41,3 +42,18 @@ def test_reproduce_everything(tmp_path):
     text, metrics = _check(tmp_path, ids)
     assert metrics["cao2021/3.4"]["published computation (q1 at trial end)"]["cao"][-1]["error_end"][0] == \
         pytest.approx(1.131, abs=2e-3)
+
+
+def test_han_case1_analyses_compare_loops_rates_and_the_issue_scan():
+    """The report's Han analyses: both inner loops, both learning-rate sets, and the issue's scan reproduced by the
+    light limb (its row, against the issue's −4.7, −2.4, +0.7)."""
+    from aan.report.notes import EXTRA_ANALYSES, NOTES
+
+    text = EXTRA_ANALYSES["han2023/case1"]()
+    for row in ("| velocity, eq. (9)", "| torque, K_t = 3", "| paper (Q = 50/10/20)", "| memory (Q = 0.5/0.1/0.2)",
+                "| memory, with the paper rates' L bound"):
+        assert row in text
+    light = next(ln for ln in text.splitlines() if ln.startswith("| **light limb"))
+    values = [float(c) for c in light.strip("|").split("|")[1:]]
+    assert values == pytest.approx([-4.7, -2.4, 0.7], abs=0.05)
+    assert "light" in NOTES["han2023/case1"] and "memory factor" in NOTES["han2023/case1"]

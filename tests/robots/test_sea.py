@@ -111,3 +111,88 @@ def test_bad_sea_parameters_name_the_field():
         SEAParams(k_fast=-1.0)
     with pytest.raises(ConfigError, match="J"):
         SEAParams(J=0.0)
+
+
+# ---------------------------------------------------------------------------
+# torque-feedback inner loop: u = u_r + K_t(u_r − τ_s) − D_t(θ̇ − q̇)
+# ---------------------------------------------------------------------------
+_HEAVY = Arm2Params(m1=1.1e6, m2=0.4e6, l1=0.37, l2=0.285, lc1=0.185, lc2=0.1425,
+                    I1=1.1e6 * 0.37**2 / 12, I2=0.4e6 * 0.285**2 / 12, g=0.0)
+
+
+@pytest.mark.parametrize("k_t, d_t", [(1.0, None), (3.0, None), (8.0, None), (3.0, 1.0), (3.0, 12.0)])
+def test_torque_loop_boundary_layer_closed_form(k_t, d_t):
+    """q held still: J z̈ + D_t ż + (1+K_t)k z = (1+K_t)u_r, so the motor modes are the roots of
+    s² + (D_t/J)s + (1+K_t)k/J; their modulus and damping are SEAParams' ω and ζ."""
+    sea = SEAParams(inner_loop="torque", k_t=k_t, d_t=d_t)
+    x = np.array([0.3, 1.2, 0, 0, 0.3, 1.2, 0, 0])
+    eig = np.linalg.eigvals(_jacobian(SEAArm2(_HEAVY, sea), x))
+    fast = eig[np.abs(eig) > 1.0]
+    assert len(fast) == 4  # two per joint
+    D = sea.d_t
+    expected = np.roots([1.0, D / sea.J, (1 + k_t) * sea.k / sea.J])
+    for root in expected:
+        assert np.min(np.abs(fast - root)) < 1e-3 * sea.natural_frequency
+    assert sea.natural_frequency == pytest.approx(math.sqrt((1 + k_t) * 29.4 / 0.1562), rel=1e-12)
+    if d_t is None:  # the default damping gives ζ = 0.7
+        assert sea.damping_ratio == pytest.approx(0.7, rel=1e-12)
+    lam = fast[np.argmax(fast.imag)] if np.any(fast.imag > 1e-9) else fast[0]
+    if abs(lam.imag) > 1e-9:  # underdamped: |s| = ω, −Re s/|s| = ζ
+        assert abs(lam) == pytest.approx(sea.natural_frequency, rel=1e-4)
+        assert -lam.real / abs(lam) == pytest.approx(sea.damping_ratio, rel=1e-4)
+
+
+def test_torque_loop_default_doubles_the_boundary_layer_and_quarters_the_motor_inertia():
+    sea = SEAParams(inner_loop="torque")
+    base = SEAParams()
+    assert sea.natural_frequency == pytest.approx(2 * base.natural_frequency, rel=1e-12)  # √(1 + 3) = 2
+    assert sea.apparent_inertia == pytest.approx(base.J / 4, rel=1e-12)
+    assert base.apparent_inertia == base.J  # eq. (9) leaves the motor inertia as it is
+    assert sea.d_t == pytest.approx(2 * 0.7 * math.sqrt(4 * 29.4 * 0.1562), rel=1e-12)
+
+
+@pytest.mark.parametrize("inner", ["velocity", "torque"])
+def test_spring_torque_equal_to_the_command_is_an_equilibrium_of_the_motor(inner, rng):
+    """Static torque tracking: with θ̇ = q̇ and K(θ − q) = u_r the motor does not accelerate; any other
+    deflection accelerates it by (1 + K_t)(u_r − τ_s)/J (K_t = 0 for eq. (9))."""
+    sea = SEAParams(inner_loop=inner)
+    arm = SEAArm2(HAN_LINKS, sea)
+    p = arm.packed()
+    q, v = rng.uniform(-1, 1, 2), rng.normal(0, 1, 2)
+    u_r = rng.uniform(-3, 3, 2)
+    kt = sea.loop_gains[0]
+    for off in (0.0, 0.01):
+        x = np.r_[q, v, q + u_r / sea.k + off, v]
+        d = np.empty(N_MCG)
+        sea_dynamics(p, x, d)
+        dx = np.empty(8)
+        sea_deriv(p, x, u_r, np.zeros(2), d, dx)
+        np.testing.assert_allclose(dx[6:8], -(1 + kt) * sea.k * off / sea.J, atol=1e-12)
+
+
+def test_velocity_loop_is_the_torque_form_with_zero_torque_gain(rng):
+    """Eq. (9) is K_t = 0, D = k_fast of the common kernel: the same derivative, to the bit."""
+    a = SEAArm2(HAN_LINKS, SEAParams(k_fast=2.5))
+    b = SEAArm2(HAN_LINKS, SEAParams(inner_loop="torque", k_t=0.0, d_t=2.5))
+    for _ in range(5):
+        x = rng.normal(0, 1, 8)
+        u_r = rng.normal(0, 2, 2)
+        out = []
+        for arm in (a, b):
+            d = np.empty(N_MCG)
+            sea_dynamics(arm.packed(), x, d)
+            dx = np.empty(8)
+            sea_deriv(arm.packed(), x, u_r, np.zeros(2), d, dx)
+            out.append(dx)
+        np.testing.assert_array_equal(out[0], out[1])
+
+
+def test_bad_inner_loop_settings_name_the_field():
+    from aan._validate import ConfigError
+
+    with pytest.raises(ConfigError, match="inner_loop"):
+        SEAParams(inner_loop="force")
+    with pytest.raises(ConfigError, match="k_t"):
+        SEAParams(inner_loop="torque", k_t=-1.0)
+    with pytest.raises(ConfigError, match="d_t"):
+        SEAParams(inner_loop="torque", d_t=-0.5)

@@ -224,3 +224,75 @@ def test_no_human_epsilon_decays_as_the_reduced_model_lyapunov_rate():
     assert np.all(np.diff(V[sel]) < 0)
     # (the residual, ≤ 6 %, is the SEA's finite stiffness: the reduced model is its k/J → ∞ limit)
     np.testing.assert_allclose(Vdot[sel], rate[sel], rtol=0.08)
+
+
+# ---------------------------------------------------------------------------
+# the issue's linearization, the torque inner loop and the memory-carrying learning rates
+# ---------------------------------------------------------------------------
+def test_issue_scan_is_the_light_limb():
+    """The issue's −4.7, −2.4, +0.7 at L = 1, 2, 4 (k_fast = 3, passive, mid-path) are what this loop gives for
+    the *light* limb of the issue (1.75 kg, K_h = (3, 2), D_h = (0.8, 0.5)); the heavy Case I limb's extra
+    damping D_h = (3, 2) moves the loss of stability from L ≈ 3.5 to L ≈ 8."""
+    light = ImpedanceHuman(REF, level="passive", K_h=(3.0, 2.0), D_h=(0.8, 0.5))
+    re = stability_scan(_arm(3.0, mass=1.75), light, REF, HanController(), [1.0, 2.0, 4.0])
+    np.testing.assert_allclose(re, [-4.7, -2.4, 0.7], atol=0.05)
+    heavy = stability_scan(_arm(3.0), ImpedanceHuman(REF, level="passive"), REF, HanController(), [1.0, 2.0, 4.0])
+    np.testing.assert_allclose(heavy, [-4.3, -4.6, -2.4], atol=0.05)
+
+
+def _sea_arm(inner, mass=2.0):
+    return SEAArm2(limb_loaded_links(HAN_LINKS, mass), SEAParams(inner_loop=inner))
+
+
+def test_torque_loop_widens_the_stable_range_of_L_for_the_case1_limb():
+    """Case I model: the torque loop (K_t = 3, ζ = 0.7, controller with J/(1+K_t)) keeps every L ≤ 6 stable with a
+    wider margin than eq. (9); without a human both loops lose stability by L = 2 (the robot-level rate
+    L/(M + J_app) approaches the boundary layer)."""
+    L = [1.0, 2.0, 4.0, 6.0]
+    passive = ImpedanceHuman(REF, level="passive")
+    vel, tq = SEAParams(), SEAParams(inner_loop="torque")
+    re_v = stability_scan(_sea_arm("velocity"), passive, REF, HanController(J=vel.apparent_inertia), L)
+    re_t = stability_scan(_sea_arm("torque"), passive, REF, HanController(J=tq.apparent_inertia), L)
+    assert np.all(re_t < re_v) and np.all(re_t < -1.0)
+    none = ConstantTorque([0.0, 0.0])
+    for inner, sea in (("velocity", vel), ("torque", tq)):
+        re0 = stability_scan(_sea_arm(inner, mass=0.0), none, REF, HanController(J=sea.apparent_inertia), [0.5, 2.0])
+        assert re0[0] < 0 < re0[1]
+
+
+@pytest.mark.parametrize("overrides", [{"inner_loop": "torque"}, {"learning_rates": "memory"}])
+def test_case1_options_stay_stable_and_improve(overrides):
+    res, m = _run("han2023/case1", operations=12, **overrides)
+    first = np.mean([r["cartesian_error_mean"] for r in m[:4]])
+    last = np.mean([r["cartesian_error_mean"] for r in m[-4:]])
+    assert last < first
+    assert not res.diverged.any() and res.counters[:, :, :2].sum() == 0
+
+
+def test_case1_option_errors_name_the_setting():
+    sc = get("han2023/case1")
+    with pytest.raises(ConfigError, match="inner_loop"):
+        sc.runs({"inner_loop": "force"})
+    with pytest.raises(ConfigError, match="Q_K"):
+        sc.runs({"learning_rates": "memory", "Q_K": [1.0, 1.0]})
+    with pytest.raises(ConfigError, match="d_t"):
+        sc.runs({"d_t": -1.0})
+
+
+def test_paper_and_memory_rates_share_the_periodic_fixed_point():
+    """X(t) = X(t−T) in eq. (30) gives X = target/(1+γ) for any Q: held at the same L bound, the memory rates end
+    Case I at the paper rates' error (within 1 %), only later (their first four operations are worse)."""
+    from dataclasses import replace
+
+    sc = get("han2023/case1")
+    out = {}
+    for rates in ("paper", "memory"):
+        run, = sc.runs({"record_every": 0, "operations": 28, "learning_rates": rates})
+        if rates == "memory":
+            c = run.controller
+            run.controller = HanController(gains=replace(c.gains, L_bounds=out["paper"][0]), model=c.model, J=c.J)
+        m = sc.trial_metrics(run.execute())
+        e = np.array([r["cartesian_error_mean"] for r in m])
+        out[rates] = (run.controller.gains.L_bounds, e[:4].mean(), e[-4:].mean())
+    assert out["memory"][2] == pytest.approx(out["paper"][2], rel=0.01)
+    assert out["memory"][1] > 1.2 * out["paper"][1]

@@ -17,7 +17,13 @@ sides), with diagonal Q:
 and likewise D with ėᵀ and τ with ε; all zero in the first period (eq. (31)). With
 Q = 50/10/20 the update is ~98 % the current instant's εeᵀ: an instantaneous
 nonlinear gain rather than learning across operations (τ(t) acts as a gain of
-≈ 0.95 on ε at γ = 0, growing toward 20 as γ → −1). Smaller Q (0.05–1) carry memory.
+≈ 0.95 on ε at γ = 0, growing toward 20 as γ → −1). The weight of the previous operation's
+profile is the memory factor 1/(1 + (1+γ)Q) (:func:`memory_factor`): 0.0196 for Q = 50, so
+after one operation 2 % of the profile is left. Smaller rates carry memory: the named
+preset ``LEARNING_RATES["memory"]`` (the paper's rates / 100, Q = 0.5/0.1/0.2, memory
+factors 0.67/0.91/0.83 at γ = 0) makes X(t) a filtered sum of the operations' targets that
+converges, for a repeating target, to target/(1 + γ) (the same level the paper's rates
+reach within one instant).
 
 Interaction evaluation, eqs. (24)–(27): the handle force F = J(q)^{-T} τ_h is
 projected on the reference velocity's direction and its normal; where the
@@ -58,6 +64,19 @@ N_PC = 14
 N_PROFILE = 10             # K (4, row-major), D (4), τ (2)
 SIGNALS = ("e1", "e2", "eps1", "eps2", "cart_err", "F_par", "F_perp", "F_perp_abs", "u_sq",
            "K11", "K22", "D11", "D22", "tau1", "tau2")
+
+
+#: Named learning-rate sets (Q_K, Q_D, Q_τ, diagonal): Han 2023 §IV, and rates that carry
+#: memory across operations (the paper's / 100; see the module docstring)
+LEARNING_RATES = {
+    "paper": {"Q_K": (50.0, 50.0), "Q_D": (10.0, 10.0), "Q_tau": (20.0, 20.0)},
+    "memory": {"Q_K": (0.5, 0.5), "Q_D": (0.1, 0.1), "Q_tau": (0.2, 0.2)},
+}
+
+
+def memory_factor(gamma, Q):
+    """Weight of X(t − T) in the exact update of eq. (30): 1/(1 + (1+γ)Q); the current target's is Q times it."""
+    return 1.0 / (1.0 + (1.0 + np.asarray(gamma, float)) * np.asarray(Q, float))
 
 
 @nb.njit(cache=True, inline="always")
@@ -183,10 +202,12 @@ def zeta_rate(r_v) -> np.ndarray:
 class HanGains:
     """Gains of Han 2023 §IV (λ, L₀, Q_K, Q_D, Q_τ) and the adaptation bounds.
 
+    The learning rates default to the paper's; :meth:`with_rates` takes a named set of
+    :data:`LEARNING_RATES` (``"memory"``: rates that carry the profile across operations).
     The paper gives no bounds on L or γ; the defaults here (L ∈ [0.5, 3], γ ∈
     [−0.5, 0.99]) are the independent simulation's stable set for a heavy passive
-    patient and are meant to be replaced by bounds derived from the linearized
-    closed loop (not yet implemented).
+    patient; the scenarios replace them by bounds derived from the linearized closed
+    loop (:func:`derive_bounds`).
     """
 
     lam: float = field(default=10.0, metadata={"unit": "1/s", "source": "Han 2023 §IV"})
@@ -218,6 +239,15 @@ class HanGains:
         if not glo <= self.gamma0 <= ghi:
             raise ConfigError(f"gamma0 ({self.gamma0}) must lie within gamma_bounds {self.gamma_bounds}")
         choice("vertical", self.vertical, ("abs", "signed"))
+
+    @classmethod
+    def with_rates(cls, rates: str, **kwargs) -> "HanGains":
+        """Gains with the learning rates of ``LEARNING_RATES[rates]`` (``"paper"`` or ``"memory"``)."""
+        choice("learning_rates", rates, tuple(LEARNING_RATES))
+        clash = sorted(set(kwargs) & {"Q_K", "Q_D", "Q_tau"})
+        if clash:
+            raise ConfigError(f"{clash[0]}: give either learning_rates={rates!r} or explicit rates, not both")
+        return cls(**LEARNING_RATES[rates], **kwargs)
 
 
 class HanController(Controller):

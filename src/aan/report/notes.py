@@ -85,9 +85,7 @@ NOTES = {
   K₂₂ < 1 against K = 12.5–14.6 · I for mAAN).
 """,
     "han2023/case1": """
-Work in progress (issue 3): the SEA plant, reaching task, impedance human, Han controller, bounds
-derived from the linearized loop and Cases I–III are in; the 8 braced subjects, their statistics and the
-Han benchmark are not yet. Every assumption of these runs:
+Every assumption of these runs (Cases I–III and, with the additions listed there, the subjects):
 
 * **Links.** Table I masses and lengths; no inertias or centres of mass are given: uniform rods
   (lc = l/2, I = m l²/12), horizontal plane (g = 0).
@@ -95,6 +93,19 @@ Han benchmark are not yet. Every assumption of these runs:
   saturated at 10.21 N m. **Fast loop** k_fast = 3 (ζ ≈ 0.7) instead of the paper's 0.2 (ζ = 0.047, a 1.56 s
   envelope): with 0.2 the loop is unstable from the first operation even without learning
   (largest real part > 0 at every L, tested).
+* **Torque inner loop** (option `inner_loop=torque`, not the default): the motor tracks τ_d = u_r with
+  u = τ_d + K_t(τ_d − τ_s) − D_t(θ̇ − q̇) on the measured spring torque τ_s = k(θ − q), the torque-feedback
+  form of Albu-Schäffer, Ott & Hirzinger (2007) and Ott et al. (2008) (the SEA principle of Pratt &
+  Williamson 1995); K_t = 3, D_t = 6.0 N m s/rad (ζ = 0.7). It doubles the boundary layer's frequency
+  (√(1 + K_t)·13.7 = 27.4 rad/s) and divides the motor inertia the links feel by 1 + K_t, so the controller's
+  eq. (20) model takes J/(1 + K_t). For the Case I limb it widens the stable range of L (derived effective-gain
+  limit 7.45 instead of 6.00, so L ≤ 5.63 instead of 4.18); the adaptation drives L to that bound and the
+  last-four error falls to 11.5 mm instead of 13.9 (table below). Held at eq. (9)'s bound it gives 13.8 mm:
+  the gain is the wider stable range, not better tracking at the same gains. Without a human it is *less*
+  stable than eq. (9) (unstable from L = 1.26 instead of 1.44): the bare links are light (M₂₂ ≈ 0.011 kg m²
+  against J = 0.156), so while the boundary layer speeds up by √(1 + K_t) the robot-level rate
+  L/(M + J/(1 + K_t)) speeds up by nearly 1 + K_t, and the time-scale separation that eq. (20) rests on is
+  lost. Eq. (9) stays the default: it is the paper's structure.
 * **Task.** A = (−0.10, 0.42) m, B = (0.10, 0.42) m, one operation = one 4 s round trip A → B → A with 0.3 s
   cosine velocity blends, elbow up (the paper gives none of these); operations run back to back (no reset).
 * **Human.** Eq. (3) around the intention; passive: rest posture at A, K_h = (10, 6) N m/rad,
@@ -102,6 +113,18 @@ Han benchmark are not yet. Every assumption of these runs:
   viscoelastic part, see `patients/human.py`).
 * **Controller.** λ = 10, L₀ = 2, Q = 50/10/20 as in the paper; γ₀ = 0 (not given); the implicit solution of
   eq. (30); r^vertical from the mean of |F⊥| (the signed mean cancels a constant lateral pull on a round trip).
+* **Learning rates.** Solved exactly, eq. (30) is X(t) = m X(t − T) + m Q target with the memory factor
+  m = 1/(1 + (1 + γ)Q). With the paper's Q = 50/10/20, m = 0.020/0.091/0.048 at γ = 0: 2–9 % of the previous
+  operation survives, so K, D and τ are an instantaneous nonlinear gain of the current error (τ ≈ 0.95 ε at
+  γ = 0, 1.82 ε at γ = −0.5), not learning across operations. The option `learning_rates=memory`
+  (Q = 0.5/0.1/0.2, the paper's / 100) keeps m = 0.67/0.91/0.83: the profile carries over (tested sample by
+  sample against the closed form). Both share the same periodic fixed point: X(t) = X(t − T) in eq. (30) gives
+  X = target/(1 + γ) whatever Q, so the rates decide how fast the profile gets there, not where. In Case I
+  (table below) the memory rates lower the error more slowly (30.4 mm over the first four operations against
+  23.4 mm) and, held at the same L bound, end at the same 13.9 mm; with their own derived bound they end
+  lower (11.6 mm) only because that bound is higher: the linearization sees their small instantaneous τ-gain
+  (0.18 instead of 1.82), while the carried profile is a feedforward within an operation whose convergence
+  across operations is a learning-convergence question the frozen-time linearization does not answer.
 * **Bounds.** Not in the paper. From the linearized closed loop at mid-path: the largest effective gain
   L + Q_τ/(1 + (1 + γ)Q_τ) whose eigenvalues keep real parts below −1 1/s; γ ≥ −0.5 (a documented choice);
   L ≥ 0.25 L₀. Both rules hit their bounds within 5 operations (clamps counted above).
@@ -112,8 +135,18 @@ Han benchmark are not yet. Every assumption of these runs:
   passive human of the first operation. In Case III the energy per operation is highest in the passive
   phases, as in the paper's Fig. 8(b): the active human here aims 0.3 s ahead along the path, so it does
   work along the path instead of being resisted.
-* **Our linearization differs from the issue's independent one** (it found −4.7, −2.4, +0.7 at L = 1, 2, 4 with
-  the same human; we find −4.3, −4.6, −2.4): the limb-load and human models are not identical.
+* **Our linearization against the issue's.** The issue's independent scan (−4.7, −2.4, +0.7 at L = 1, 2, 4;
+  k_fast = 3, passive, mid-path) is reproduced to ±0.05 by this same loop with the issue's *light* limb
+  (1.75 kg, K_h = (3, 2), D_h = (0.8, 0.5): −4.72, −2.40, +0.74; tested), not with the heavy limb that Case I uses
+  (2 kg, K_h = (10, 6), D_h = (3, 2)), which gives −4.26, −4.62, −2.35. The difference is the limb's
+  viscoelasticity: the passive human, e_h = q_rest − q and ė_h = −q̇, enters the linearized loop as joint
+  stiffness K_h and damping D_h, and the heavier D_h moves the loss of stability from L = 3.4 to L = 8.2 (without
+  K_h and D_h the Case I limb loses it at L = 2.3). The other candidates do not explain it: the point of the
+  path and the linearized state (the reference with θ = q; the SEA is linear, so its preload does not enter)
+  change the values by at most 0.13 (t = 0–3 s); a controller model that knows the limb's 2 kg gives −2.11,
+  −2.54, −1.36; the learned τ(t) as an extra gain shifts the curve by 0.95 in L at γ = 0 (−4.69, −3.36,
+  −1.65), while K(t) and D(t) are quadratic in the error and vanish in a linearization. The derived bounds
+  use the configured (heavy) human, as the issue asks; nothing was tuned to match.
 """,
     "han2023/case2": "Assumptions as listed under `han2023/case1`; the pulses are a documented choice.",
     "han2023/case3": "Assumptions as listed under `han2023/case1`; 6 operations per phase is a documented choice.",
@@ -228,5 +261,116 @@ def _extra_34():
     return "**mAAN readings:**\n\n" + _md_table(("law", "exponent", "r̄", "s(T) per trial", "trial-4 K₁₁"), rows)
 
 
+def _han_case1(overrides, L_bounds=None):
+    """Run Case I with ``overrides``; optionally with other L bounds. Returns (run, result, metrics)."""
+    from dataclasses import replace
+
+    from ..controllers.han2023 import HanController
+
+    sc = get("han2023/case1")
+    run, = sc.runs({"record_every": 0, **overrides})
+    if L_bounds is not None:
+        c = run.controller
+        run.controller = HanController(gains=replace(c.gains, L_bounds=tuple(L_bounds)), model=c.model, J=c.J)
+    res = run.execute()
+    return run, res, sc.trial_metrics(res)
+
+
+def _mm(m, sl):
+    return f"{np.mean([r['cartesian_error_mean'] for r in m[sl]]) * 1e3:.2f}"
+
+
+def _extra_han_case1():
+    from ..controllers.han2023 import LEARNING_RATES, HanController, memory_factor, stability_scan, tau_gain
+    from ..patients import ConstantTorque, ImpedanceHuman, limb_loaded_links
+    from ..robots import HAN_LINKS, SEAArm2, SEAParams
+    from ..trajectories import RoundTripReaching
+
+    ref = RoundTripReaching()
+    passive = ImpedanceHuman(ref, level="passive")
+    L_scan = (1.0, 2.0, 4.0, 6.0, 8.0)
+    L_none = (0.5, 1.0, 2.0)
+    ops = (1, 2, 4, 8, 12, 16, 24, 32)
+
+    # (1) inner loops: boundary layer, linearized margins, Case I
+    rows = []
+    vel_bounds = None
+    for label, ov in (("velocity, eq. (9), k_fast = 3", {}), ("torque, K_t = 3, D_t for ζ = 0.7",
+                                                              {"inner_loop": "torque"})):
+        sea = SEAParams(inner_loop=ov.get("inner_loop", "velocity"))
+        ctrl = HanController(J=sea.apparent_inertia)
+        re = stability_scan(SEAArm2(limb_loaded_links(HAN_LINKS, 2.0), sea), passive, ref, ctrl, L_scan)
+        re0 = stability_scan(SEAArm2(HAN_LINKS, sea), ConstantTorque([0.0, 0.0]), ref, ctrl, L_none)
+        run, res, m = _han_case1(ov)
+        b = run.info["bounds"]
+        vel_bounds = b["L_bounds"] if vel_bounds is None else vel_bounds
+        _, _, m_same = _han_case1(ov, L_bounds=vel_bounds)
+        kt, dd = sea.loop_gains
+        rows.append((label, f"{kt:g} / {dd:.2f}", f"{sea.natural_frequency:.1f} / {sea.damping_ratio:.2f}",
+                     f"{sea.apparent_inertia:.4f}", " ".join(f"{x:.2f}" for x in re),
+                     " ".join(f"{x:.2f}" for x in re0), f"{b['L_eff_max']:.2f} → L ≤ {b['L_bounds'][1]:.2f}",
+                     f"{_mm(m, slice(0, 4))} → {_mm(m, slice(-4, None))}", f"{m[-1]['L'][0]:.2f}",
+                     f"{np.mean([r['energy'] for r in m[-4:]]):.2f}", int(res.diverged.sum()),
+                     f"{_mm(m_same, slice(-4, None))}"))
+    t1 = _md_table(("inner loop", "K_t / D [N m s/rad]", "ω [rad/s] / ζ", "J in eq. (20) [kg m²]",
+                    f"max Re λ, Case I limb, L = {', '.join(f'{x:g}' for x in L_scan)}",
+                    f"max Re λ, no human, L = {', '.join(f'{x:g}' for x in L_none)}", "derived L_eff max",
+                    "Case I error first 4 → last 4 [mm]", "last L", "energy, last 4", "diverged",
+                    "last 4 [mm] with eq. (9)'s L bound"), rows)
+
+    # (2) learning rates: memory factor and Case I
+    rows2 = []
+    paper_bounds = None
+    for label, ov, lb in (("paper (Q = 50/10/20)", {}, None), ("memory (Q = 0.5/0.1/0.2)", {"learning_rates": "memory"},
+                                                              None),
+                          ("memory, with the paper rates' L bound", {"learning_rates": "memory"}, "paper")):
+        rates = LEARNING_RATES[ov.get("learning_rates", "paper")]
+        run, res, m = _han_case1(ov, L_bounds=paper_bounds if lb == "paper" else None)
+        if paper_bounds is None:
+            paper_bounds = run.info["bounds"]["L_bounds"]
+        Lb = run.controller.gains.L_bounds
+        mf = "; ".join(f"{float(memory_factor(g, rates[k][0])):.3f}" for g in (0.0, -0.5)
+                       for k in ("Q_tau",))
+        rows2.append((label, "/".join(f"{float(memory_factor(0.0, rates[k][0])):.3f}" for k in ("Q_K", "Q_D", "Q_tau")),
+                      mf, f"{tau_gain(-0.5, rates['Q_tau']):.2f}", f"{Lb[1]:.2f}",
+                      " ".join(f"{m[i - 1]['cartesian_error_mean'] * 1e3:.1f}" for i in ops),
+                      f"{_mm(m, slice(0, 4))} → {_mm(m, slice(-4, None))}",
+                      f"{np.mean([r['energy'] for r in m[:4]]):.2f} → {np.mean([r['energy'] for r in m[-4:]]):.2f}",
+                      int(res.diverged.sum())))
+    t2 = _md_table(("learning rates", "memory factor K/D/τ at γ = 0", "memory factor of τ at γ = 0; −0.5",
+                    "τ-gain on ε at γ = −0.5", "L upper bound",
+                    f"error [mm] at operations {', '.join(map(str, ops))}", "first 4 → last 4 [mm]",
+                    "energy first 4 → last 4", "diverged"), rows2)
+
+    # (3) the issue's linearization against ours
+    light = ImpedanceHuman(ref, level="passive", K_h=(3.0, 2.0), D_h=(0.8, 0.5))
+    heavy_arm = SEAArm2(limb_loaded_links(HAN_LINKS, 2.0), SEAParams())
+    light_arm = SEAArm2(limb_loaded_links(HAN_LINKS, 1.75), SEAParams())
+    L3 = np.array([1.0, 2.0, 4.0])
+    variants = [
+        ("the issue's independent simulation", None),
+        ("ours: Case I limb (2 kg, K_h = (10, 6), D_h = (3, 2)), model without the limb",
+         (heavy_arm, passive, HanController(), L3)),
+        ("same, the controller's model includes the 2 kg", (heavy_arm, passive, HanController(model=heavy_arm.links),
+                                                            L3)),
+        ("same, the learned τ(t) as extra gain (γ = 0: +0.95)", (heavy_arm, passive, HanController(),
+                                                                 L3 + tau_gain(0.0, (20.0, 20.0)))),
+        ("Case I limb without K_h, D_h (mass only)", (heavy_arm, ImpedanceHuman(ref, level="passive", K_h=(0, 0),
+                                                                                D_h=(0, 0)), HanController(), L3)),
+        ("**light limb (1.75 kg, K_h = (3, 2), D_h = (0.8, 0.5))**", (light_arm, light, HanController(), L3)),
+    ]
+    rows3 = []
+    for label, args in variants:
+        re = [-4.7, -2.4, 0.7] if args is None else stability_scan(args[0], args[1], ref, args[2], args[3])
+        rows3.append((label, *(f"{x:+.2f}" for x in re)))
+    t3 = _md_table(("linearized loop (k_fast = 3, passive, mid-path)", "L = 1", "L = 2", "L = 4"), rows3)
+    return ("**Inner loops compared** (Case I limb: 2 kg, K_h = (10, 6), D_h = (3, 2); linearized at mid-path with "
+            "learning off; Case I runs with each loop's own derived bounds):\n\n" + t1 +
+            "\n\n**Learning rates compared** (Case I, velocity loop; the L upper bound is derived as "
+            "L_eff max − τ-gain(γ = −0.5), so the memory rates get a higher one: the last row holds it at the "
+            "paper rates' value to separate the two effects):\n\n" + t2 +
+            "\n\n**Linearization: the issue's numbers against ours** (largest real part [1/s]):\n\n" + t3)
+
+
 EXTRA_ANALYSES = {"cao2021/3.1": _extra_31, "cao2021/3.2": _extra_32, "cao2021/3.3": _extra_33,
-                  "cao2021/3.4": _extra_34}
+                  "cao2021/3.4": _extra_34, "han2023/case1": _extra_han_case1}

@@ -23,6 +23,27 @@ k_fast = 0.2 gives ζ = 0.047 (envelope time constant 2J/k_fast = 1.56 s: the
 The default is the paper-literal value's well-damped counterpart,
 :data:`K_FAST_DEFAULT` = 3.0; ``k_fast=0.2`` is :data:`K_FAST_PAPER`.
 
+**Torque-feedback inner loop** (``inner_loop="torque"``, the usual SEA practice): the
+motor tracks a desired spring torque τ_d = u_r with a PD loop on the measured spring
+torque τ_s = K(θ − q),
+
+.. math:: u = \tau_d + K_t(\tau_d - \tau_s) - D_t(\dot\theta - \dot q)
+
+— the torque-feedback form u = τ_d + K_T(τ_d − τ) − K_S τ̇ of Albu-Schäffer, Ott & Hirzinger
+(2007, *Int. J. Robot. Res.* 26(1)) and Ott et al. (2008, *IEEE Trans. Robot.* 24(2)), whose K_T
+scales the motor inertia the links feel down to J/(1 + K_t); the torque-derivative damping
+K_S τ̇_s is written D_t(θ̇ − q̇) (D_t = K_S k). Closing the loop on the measured spring force
+is the principle of the SEA (Pratt & Williamson 1995, IROS). With q held still the spring deflection z = θ − q obeys
+:math:`J\ddot z + D_t\dot z + (1+K_t)k z = (1+K_t)u_r`: natural frequency
+:math:`\sqrt{(1+K_t)k/J}`, damping ratio :math:`D_t/(2\sqrt{(1+K_t)kJ})`, static gain 1
+from τ_d to τ_s; with q moving, the quasi-steady spring torque is u_r − J q̈/(1 + K_t),
+so the reduced model, eq. (20), has M + J/(1 + K_t) (:attr:`SEAParams.apparent_inertia`).
+Defaults: K_t = 3 (the boundary layer twice as fast as the bare SEA, 27.4 rad/s, and
+the motor inertia felt by the links a quarter of J; more would ask the 1 ms loop and the
+10.21 N m motor for more than a simulation should promise) and D_t for ζ = 0.7, as the
+velocity loop's default. Eq. (9) is the special case K_t = 0, D_t = k_fast; both loops
+run through the same kernel: u = (1 + K_t)u_r − K_t K(θ − q) − D(θ̇ − q̇).
+
 State layout: x = [q1, q2, q̇1, q̇2, θ1, θ2, θ̇1, θ̇2] (q and q̇ first, as every plant).
 """
 
@@ -34,7 +55,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from .._validate import nonnegative, positive
+from .._validate import choice, nonnegative, positive
 from .arm2 import N_MCG, N_PARAMS, Arm2, Arm2Params, mcg
 
 #: Han 2023 Table I links; no inertias or centres of mass are given, so the links are
@@ -44,41 +65,72 @@ HAN_LINKS = Arm2Params(m1=1.1, m2=0.4, l1=0.37, l2=0.285, lc1=0.185, lc2=0.1425,
 
 K_FAST_PAPER = 0.2     # Han 2023 §IV: unstable with this plant (see module docstring)
 K_FAST_DEFAULT = 3.0   # ζ ≈ 0.70 for k = 29.4 N m/rad, J = 0.1562 kg m²
+K_T_DEFAULT = 3.0      # torque loop: boundary layer 2 ω_n, apparent motor inertia J/4
+INNER_LOOPS = ("velocity", "torque")
 
-# packed layout: arm2 packed (N_PARAMS) | k | J | k_fast | u_max
+# packed layout: arm2 packed (N_PARAMS) | k | J | damping of θ̇ − q̇ (k_fast or d_t) | u_max | K_t
 P_K = N_PARAMS
 P_J = N_PARAMS + 1
 P_KFAST = N_PARAMS + 2
 P_UMAX = N_PARAMS + 3
-N_PACKED = N_PARAMS + 4
+P_KT = N_PARAMS + 4
+N_PACKED = N_PARAMS + 5
 NX = 8
 
 
 @dataclass(frozen=True)
 class SEAParams:
-    """Series elastic actuator of Han 2023 (Table I), per joint. SI units."""
+    """Series elastic actuator of Han 2023 (Table I) and its inner loop, per joint. SI units.
+
+    ``inner_loop="velocity"`` is eq. (9) with gain ``k_fast`` (the default);
+    ``inner_loop="torque"`` is the spring-torque loop u = u_r + k_t(u_r − τ_s) − d_t(θ̇ − q̇)
+    (module docstring), with ``d_t = None`` meaning damping ratio 0.7.
+    """
 
     k: float = field(default=29.4, metadata={"unit": "N m/rad", "source": "Han 2023 Table I (k_l r²)"})
     J: float = field(default=0.1562, metadata={"unit": "kg m^2", "source": "Han 2023 Table I (J_SEA)"})
     k_fast: float = field(default=K_FAST_DEFAULT,
                           metadata={"unit": "N m s/rad", "source": "eq. (9); paper 0.2 (unstable), default ζ≈0.7"})
     torque_limit: float = field(default=10.21, metadata={"unit": "N m", "source": "Han 2023 §II nominal torque"})
+    inner_loop: str = field(default="velocity", metadata={"source": "velocity: eq. (9); torque: Albu-Schäffer "
+                                                          "et al. 2007 / Ott et al. 2008"})
+    k_t: float = field(default=K_T_DEFAULT, metadata={"unit": "-", "source": "torque loop: a documented choice"})
+    d_t: float | None = field(default=None, metadata={"unit": "N m s/rad", "source": "torque loop: ζ = 0.7"})
 
     def __post_init__(self):
         positive("k", self.k)
         positive("J", self.J)
         nonnegative("k_fast", self.k_fast)
         positive("torque_limit", self.torque_limit)
+        choice("inner_loop", self.inner_loop, INNER_LOOPS)
+        nonnegative("k_t", self.k_t)
+        if self.d_t is None:
+            object.__setattr__(self, "d_t", 2.0 * 0.7 * math.sqrt((1.0 + self.k_t) * self.k * self.J))
+        else:
+            object.__setattr__(self, "d_t", nonnegative("d_t", self.d_t))
+
+    @property
+    def loop_gains(self) -> tuple[float, float]:
+        """(K_t, D) of the common form u = (1 + K_t)u_r − K_t k(θ − q) − D(θ̇ − q̇): (0, k_fast) for eq. (9)."""
+        return (0.0, self.k_fast) if self.inner_loop == "velocity" else (self.k_t, self.d_t)
 
     @property
     def natural_frequency(self) -> float:
-        """ω_n = √(k/J) of the boundary layer [rad/s]."""
-        return math.sqrt(self.k / self.J)
+        """ω = √((1 + K_t)k/J) of the boundary layer [rad/s] (√(k/J) for eq. (9))."""
+        kt, _ = self.loop_gains
+        return math.sqrt((1.0 + kt) * self.k / self.J)
 
     @property
     def damping_ratio(self) -> float:
-        """ζ = k_fast / (2√(kJ)) of the boundary layer."""
-        return self.k_fast / (2.0 * math.sqrt(self.k * self.J))
+        """ζ = D / (2√((1 + K_t)kJ)) of the boundary layer (k_fast / (2√(kJ)) for eq. (9))."""
+        kt, dd = self.loop_gains
+        return dd / (2.0 * math.sqrt((1.0 + kt) * self.k * self.J))
+
+    @property
+    def apparent_inertia(self) -> float:
+        """Motor inertia in the reduced model, eq. (20): J for eq. (9), J/(1 + K_t) for the torque loop."""
+        kt, _ = self.loop_gains
+        return self.J / (1.0 + kt)
 
     @staticmethod
     def k_fast_for(zeta: float, k: float = 29.4, J: float = 0.1562) -> float:
@@ -94,15 +146,17 @@ def sea_dynamics(p, x, d):
 
 @nb.njit(cache=True, inline="always")
 def sea_deriv(p, x, u_r, tau_h, d, dx):
-    """ẋ of eq. (2) with the fast loop of eq. (9); ``d`` = link dynamics at x."""
+    """ẋ of eq. (2) with the inner loop (eq. (9) or the torque loop); ``d`` = link dynamics at x."""
     k = p[P_K]
     J = p[P_J]
     kf = p[P_KFAST]
     umax = p[P_UMAX]
+    kt = p[P_KT]
     z1 = k * (x[4] - x[0])  # spring torques K(θ − q)
     z2 = k * (x[5] - x[1])
-    m1 = u_r[0] - kf * (x[6] - x[2])
-    m2 = u_r[1] - kf * (x[7] - x[3])
+    # u = (1 + K_t) u_r − K_t τ_s − D (θ̇ − q̇); eq. (9) has K_t = 0 (and then u = u_r − k_fast(θ̇ − q̇) exactly)
+    m1 = u_r[0] + kt * (u_r[0] - z1) - kf * (x[6] - x[2])
+    m2 = u_r[1] + kt * (u_r[1] - z2) - kf * (x[7] - x[3])
     m1 = min(max(m1, -umax), umax)
     m2 = min(max(m2, -umax), umax)
     r1 = z1 + tau_h[0] - d[3] * x[2] - d[4] * x[3] - d[7]
@@ -136,7 +190,8 @@ class SEAArm2:
 
     def packed(self) -> np.ndarray:
         s = self.sea
-        return np.concatenate([self.links.packed(), [s.k, s.J, s.k_fast, s.torque_limit]])
+        kt, dd = s.loop_gains
+        return np.concatenate([self.links.packed(), [s.k, s.J, dd, s.torque_limit, kt]])
 
     @property
     def kernel(self):
@@ -160,7 +215,7 @@ class SEAArm2:
         return x
 
     def energy(self, x) -> float:
-        """Link kinetic + potential, motor kinetic and spring energy [J] (passive without u, k_fast)."""
+        """Link kinetic + potential, motor kinetic and spring energy [J] (passive without u and the inner loop)."""
         x = np.asarray(x, float)
         E_links = Arm2(self.links).energy(x[:4])
         s = self.sea

@@ -1,14 +1,14 @@
-"""Han, Wang & Yu 2023 reproductions (work in progress): ``han2023/case1``."""
+"""Han, Wang & Yu 2023 reproductions: ``han2023/case1``–``case3`` and ``han2023/subjects``."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..controllers.han2023 import HanController, HanGains, derive_bounds
+from ..controllers.han2023 import LEARNING_RATES, HanController, HanGains, derive_bounds
 from ..metrics.han import han_trial_metrics
 from ..patients import ImpedanceHuman, limb_loaded_links
 from ..robots import HAN_LINKS, SEAArm2, SEAParams
-from ..robots.sea import K_FAST_DEFAULT
+from ..robots.sea import INNER_LOOPS, K_FAST_DEFAULT, K_T_DEFAULT
 from ..sim import SafetyConfig, SimOptions
 from ..trajectories import RoundTripReaching
 from .._validate import ConfigError
@@ -38,11 +38,21 @@ def _settings(**overrides):
         "pulse_count": S(2, "-", "not given (Case II)", "pulses per operation", kind="int", lo=0),
         "k_fast": S(K_FAST_DEFAULT, "N m s/rad", "eq. (9); paper 0.2 is unstable here", "SEA fast-loop gain",
                     lo=0.0),
+        "inner_loop": S("velocity", "-", "velocity: eq. (9); torque: Albu-Schäffer et al. 2007",
+                        "SEA inner loop: eq. (9) on θ̇ − q̇, or PD on the spring torque", kind="str",
+                        choices=INNER_LOOPS),
+        "k_t": S(K_T_DEFAULT, "-", "a documented choice (robots/sea.py)", "torque loop: gain K_t on τ_d − τ_s",
+                 lo=0.0),
+        "d_t": S(None, "N m s/rad", "null: damping ratio 0.7", "torque loop: damping D_t on θ̇ − q̇",
+                 kind="opt_float", lo=0.0),
         "lam": S(10.0, "1/s", "Han 2023 §IV", "λ of ε = ė + λe", lo=0.0, open_interval=True),
         "L0": S([2.0, 2.0], "N m s/rad", "Han 2023 §IV", "initial robust gain", kind="vec2"),
         "Q_K": S([50.0, 50.0], "-", "Han 2023 §IV", "learning rate of K", kind="vec2"),
         "Q_D": S([10.0, 10.0], "-", "Han 2023 §IV", "learning rate of D", kind="vec2"),
         "Q_tau": S([20.0, 20.0], "-", "Han 2023 §IV", "learning rate of τ", kind="vec2"),
+        "learning_rates": S("paper", "-", "paper: Han 2023 §IV; memory: the paper's / 100",
+                            "named Q_K, Q_D, Q_τ set (memory: the profile carries across operations; "
+                            "excludes explicit Q_*)", kind="str", choices=tuple(LEARNING_RATES)),
         "gamma0": S(0.0, "-", "not given; 0 worked in an independent simulation", "initial forgetting factor"),
         "gamma_floor": S(-0.5, "-", "not given; a documented choice", "lower bound of γ", lo=-1.0, hi=1.0,
                          open_interval=True),
@@ -80,25 +90,40 @@ def _schedule(text: str):
     return out
 
 
+def _sea(v) -> SEAParams:
+    return SEAParams(k_fast=v["k_fast"], inner_loop=v["inner_loop"], k_t=v["k_t"], d_t=v["d_t"])
+
+
+def _gains(v, **extra) -> HanGains:
+    """HanGains of the settings: the named learning-rate set, or explicit Q_K, Q_D, Q_τ (not both)."""
+    common = dict(lam=v["lam"], L0=v["L0"], vertical=v["vertical"], **extra)
+    if v["learning_rates"] == "paper":
+        return HanGains(Q_K=v["Q_K"], Q_D=v["Q_D"], Q_tau=v["Q_tau"], **common)
+    explicit = {k: v[k] for k in ("Q_K", "Q_D", "Q_tau") if tuple(v[k]) != LEARNING_RATES["paper"][k]}
+    return HanGains.with_rates(v["learning_rates"], **explicit, **common)
+
+
+def _controller(v, sea: SEAParams, **extra) -> HanController:
+    """The controller models the motor inertia the links feel: J, or J/(1 + K_t) with the torque loop."""
+    return HanController(gains=_gains(v, **extra), J=sea.apparent_inertia)
+
+
 def _build(v):
     ref = RoundTripReaching(v["start"], v["target"], period=v["period"], blend=v["blend"])
-    arm = SEAArm2(limb_loaded_links(HAN_LINKS, v["hand_mass"]), SEAParams(k_fast=v["k_fast"]))
+    sea = _sea(v)
+    arm = SEAArm2(limb_loaded_links(HAN_LINKS, v["hand_mass"]), sea)
     human = ImpedanceHuman(ref, level=v["level"], schedule=_schedule(v["schedule"]), K_h=v["K_h"], D_h=v["D_h"],
                            lead=v["lead"], pulses=dict(amplitude=v["pulse_amplitude"], width=v["pulse_width"],
                                                        first=v["pulse_first"], spacing=v["pulse_spacing"],
                                                        count=v["pulse_count"]))
-    gains = HanGains(lam=v["lam"], L0=v["L0"], Q_K=v["Q_K"], Q_D=v["Q_D"], Q_tau=v["Q_tau"], gamma0=0.0,
-                     vertical=v["vertical"])
-    bounds = derive_bounds(arm, human, ref, HanController(gains=gains), margin=v["margin"],
+    bounds = derive_bounds(arm, human, ref, _controller(v, sea, gamma0=0.0), margin=v["margin"],
                            gamma_floor=v["gamma_floor"])
-    gains = HanGains(lam=v["lam"], L0=v["L0"], Q_K=v["Q_K"], Q_D=v["Q_D"], Q_tau=v["Q_tau"],
-                     gamma0=v["gamma0"], vertical=v["vertical"], L_bounds=bounds["L_bounds"],
-                     gamma_bounds=bounds["gamma_bounds"])
+    ctrl = _controller(v, sea, gamma0=v["gamma0"], L_bounds=bounds["L_bounds"], gamma_bounds=bounds["gamma_bounds"])
     q0, qd0, _ = ref.joint([0.0])
     options = SimOptions(dt=v["dt"], trial_period=v["period"], trials=v["operations"], reset=False,
                          record_every=v["record_every"], record_trials="all")
     who = v["schedule"] or v["level"]
-    run = Run("han", f"Han 2023 AAN, {who} human", arm, human, ref, HanController(gains=gains),
+    run = Run("han", f"Han 2023 AAN, {who} human", arm, human, ref, ctrl,
               q0[0], qd0[0], options, SafetyConfig(torque_limit=(v["torque_limit"],) * 2))
     run.info["bounds"] = bounds
     return [run]
@@ -225,23 +250,20 @@ def _build_subjects(v):
 
     ref = RoundTripReaching(v["start"], v["target"], period=v["period"], blend=v["blend"])
     humans, masses = braced_subjects(v["operations"], v["seed"], ref)
-    sea = SEAParams(k_fast=v["k_fast"])
+    sea = _sea(v)
     arms = [SEAArm2(limb_loaded_links(HAN_LINKS, m), sea) for m in masses]
-    gains = HanGains(lam=v["lam"], L0=v["L0"], Q_K=v["Q_K"], Q_D=v["Q_D"], Q_tau=v["Q_tau"], gamma0=0.0,
-                     vertical=v["vertical"])
     # the tightest of the subjects' derived bounds serves them all
-    per = [derive_bounds(a, h, ref, HanController(gains=gains), margin=v["margin"], gamma_floor=v["gamma_floor"])
-           for a, h in zip(arms, humans)]
+    per = [derive_bounds(a, h, ref, _controller(v, sea, gamma0=0.0), margin=v["margin"],
+                         gamma_floor=v["gamma_floor"]) for a, h in zip(arms, humans)]
     lo = max(b["L_bounds"][0] for b in per)
     hi = min(b["L_bounds"][1] for b in per)
     bounds = dict(per[int(np.argmin([b["L_bounds"][1] for b in per]))], L_bounds=(lo, hi))
-    gains = HanGains(lam=v["lam"], L0=v["L0"], Q_K=v["Q_K"], Q_D=v["Q_D"], Q_tau=v["Q_tau"], gamma0=v["gamma0"],
-                     vertical=v["vertical"], L_bounds=(lo, hi), gamma_bounds=bounds["gamma_bounds"])
+    ctrl = _controller(v, sea, gamma0=v["gamma0"], L_bounds=(lo, hi), gamma_bounds=bounds["gamma_bounds"])
     q0, qd0, _ = ref.joint([0.0])
     options = SimOptions(dt=v["dt"], trial_period=v["period"], trials=v["operations"], reset=False,
                          record_every=v["record_every"], record_trials="none")
     run = Run("subjects", "Han 2023 AAN, 8 braced subjects", arms[0], HumanCohort(humans), ref,
-              HanController(gains=gains), np.tile(q0[0], (len(arms), 1)), qd0[0], options,
+              ctrl, np.tile(q0[0], (len(arms), 1)), qd0[0], options,
               SafetyConfig(torque_limit=(v["torque_limit"],) * 2), robot_params=np.stack([a.packed() for a in arms]))
     run.info["bounds"] = bounds
     return [run]
