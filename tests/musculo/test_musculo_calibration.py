@@ -145,6 +145,8 @@ def test_validation(model, data):
         est.fit(data["u"][:4], data["q"], data["qd"], data["tau"])
     with pytest.raises(ConfigError, match="tau_ref must have shape"):
         est.fit(data["u"], data["q"], data["qd"], data["tau"][:10])
+    with pytest.raises(ConfigError, match="identically zero"):
+        est.fit(data["u"], data["q"], data["qd"], 0 * data["tau"])
     with pytest.raises(ConfigError, match="unknown parameter"):
         est.set_params(beta=1.0)
     assert est.set_params(A0=-3.0).get_params()["A0"] == -3.0

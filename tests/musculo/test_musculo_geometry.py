@@ -150,6 +150,11 @@ def test_kernel_matches_numpy_and_clamps(geometry):
     lc, rc = geometry.evaluate(np.clip(pts[:, 0], -0.6, 1.2), np.clip(pts[:, 1], 0.0, 1.6))
     np.testing.assert_array_equal(l, lc)
     np.testing.assert_array_equal(r, rc)
+    # the kernel never returns NaN: a NaN angle reads as the lower bound
+    ln, rn = _eval_many(geometry.packed(), np.array([[np.nan, 0.3], [0.2, np.nan]]), M)
+    lb, rb = geometry.evaluate([-0.6, 0.2], [0.3, 0.0])
+    np.testing.assert_array_equal(ln, lb)
+    np.testing.assert_array_equal(rn, rb.reshape(2, 2 * M))
 
 
 def test_evaluate_rejects_nan(geometry):

@@ -53,7 +53,9 @@ from .model import MuscleModel
 __all__ = ["EMGTorqueEstimator", "activation_and_derivative"]
 
 _S0 = 1e-3
-_A_EVAL = 50.0
+# A is clamped to this range when the line search probes far outside the bounds
+# (eq. (1) overflows for large positive A); the penalty barrier pulls it back.
+_A_EVAL_LO, _A_EVAL_HI = -60.0, 0.5
 
 
 def activation_and_derivative(x, A):
@@ -227,12 +229,13 @@ class EMGTorqueEstimator:
     # ------------------------------------------------------------------ objective
     def _objective(self, p, x, Bc, tp, tau, scale):
         A, al = float(p[0]), float(p[1])
-        a, da = activation_and_derivative(x, min(max(A, -_A_EVAL), _A_EVAL))
+        inside = _A_EVAL_LO <= A <= _A_EVAL_HI
+        a, da = activation_and_derivative(x, min(max(A, _A_EVAL_LO), _A_EVAL_HI))
         drive = np.einsum("tjc,ct->tj", Bc, a) + tp
         res = al * drive - tau
         n = res.shape[0]
         J = np.einsum("tj,tj->", res, res) / n
-        gA = 2.0 * al * np.einsum("tj,tjc,ct->", res, Bc, da) / n if abs(A) < _A_EVAL else 0.0
+        gA = 2.0 * al * np.einsum("tj,tjc,ct->", res, Bc, da) / n if inside else 0.0
         gal = 2.0 * np.einsum("tj,tj->", res, drive) / n
         f, gA, gal = J / scale, gA / scale, gal / scale
         lo, hi = (float(v) for v in self.A_bounds)
@@ -261,7 +264,7 @@ class EMGTorqueEstimator:
                          2.0 * np.einsum("tj,tj->", res, drive) / n])
 
     def _bfgs(self, p0, x, Bc, tp, tau):
-        scale = max(float(np.einsum("tj,tj->", tau, tau) / tau.shape[0]), 1e-300)
+        scale = float(np.einsum("tj,tj->", tau, tau) / tau.shape[0])
         res = minimize(self._objective, np.asarray(p0, float), args=(x, Bc, tp, tau, scale), jac=True,
                        method="BFGS", options={"gtol": float(self.gtol), "maxiter": int(self.maxiter)})
         lo, hi = (float(v) for v in self.A_bounds)
@@ -296,6 +299,8 @@ class EMGTorqueEstimator:
         self._check_params()
         x, Bc, tp = self._inputs(envelopes, q, qd, tau_ref)
         tau = np.asarray(tau_ref, float)
+        if not np.any(tau):
+            raise ConfigError("tau_ref must not be identically zero")
         p0 = np.array([float(self.A0), float(self.alpha0)])
         delay = 0.0
         if self.fit_delay:
@@ -326,7 +331,7 @@ class EMGTorqueEstimator:
         lo, hi = (float(v) for v in self.A_bounds)
         self.A_, self.alpha_, self.delay_ = float(p[0]), float(p[1]), float(delay)
         self.cost_ = cost
-        self.rel_error_ = math.sqrt(cost / max(float(np.einsum("tj,tj->", tau, tau) / tau.shape[0]), 1e-300))
+        self.rel_error_ = math.sqrt(cost / float(np.einsum("tj,tj->", tau, tau) / tau.shape[0]))
         self.n_iter_ = int(res.nit)
         self.success_ = bool(res.success)
         self.at_bound_ = bool(min(p[0] - lo, hi - p[0]) < 1e-3 * (hi - lo))
@@ -341,8 +346,9 @@ class EMGTorqueEstimator:
         self.hessian_ = H
         ev = np.linalg.eigvalsh(H)
         self.condition_number_ = float(ev[-1] / ev[0]) if ev[0] > 0 else math.inf
+        # degenerate data (a flat direction): report no correlation rather than NaN
         self.correlation_ = float(-H[0, 1] / math.sqrt(H[0, 0] * H[1, 1])) if H[0, 0] > 0 and H[1, 1] > 0 \
-            else float("nan")
+            else 0.0
         return self
 
     def _check_fitted(self):

@@ -27,18 +27,25 @@ polynomials, and the knee moment arm is the total derivative
 .. math:: r_\text{knee} = \frac{dl}{dq_k} = \frac{\partial l}{\partial q_k}
           + \sum_c \frac{\partial l}{\partial q_c}\, p_c'(q_k).
 
-The knee column of ``actuator_moment`` alone is off by up to ~24 mm for the vasti.
+The knee column of ``actuator_moment`` alone is off by up to 26 mm for the vasti and
+rectus femoris (as large as the moment arm itself at some poses; median ~30 % for
+the vasti) and by up to 6 mm for the hamstrings and sartorius. The chain-rule sum
+matches central finite differences of the MuJoCo lengths to < 1 nm.
 
 Interpolation
 -------------
 Lengths and both moment arms are tabulated at the nodes of a regular grid (default
 step 0.02 rad, hip [−0.6, 1.2], knee [0, 1.6] rad, plus one ghost node on each side)
 and each table is interpolated separately by 2-D cubic convolution (Catmull-Rom,
-Keys a = −1/2): C¹, exact for quadratics, error O(h³). The moment arms are *not*
-obtained by differentiating an interpolated length (a bilinear length grid gives
-~1 mm jumps of r at the nodes). Queries outside the grid are clamped to it: both the
+Keys a = −1/2): C¹, exact for quadratics, error O(h³). Measured against MuJoCo at
+300 random poses: length error ≤ 0.4 µm, moment-arm error ≤ 0.03 mm (tested with
+bounds 1 µm and 0.1 mm). The moment arms are *not* obtained by differentiating an
+interpolated length: the slope of a bilinear length grid jumps by up to 3.4 mm (hip)
+and 1.0 mm (knee) at the nodes. Queries outside the grid are clamped to it: both the
 length and the moment arms are those of the nearest grid point (documented
-behaviour; the length is then not the integral of the moment arm).
+behaviour; the length is then not the integral of the moment arm). The grid extends
+below MyoLeg's hip range (−0.52 rad); kinematics there is a plain extrapolation of
+the joint. The tabulation (7719 poses) takes ~1 s after the ~1.3-2 s model load.
 
 Cache
 -----
@@ -385,8 +392,8 @@ def _cr_weight(t, k):
 
 @nb.njit(cache=True, inline="always")
 def _cell(x, x0, h, lo, hi, n):
-    """Clamp x to [lo, hi]; return (cell index i in [1, n-3], local t in [0, 1])."""
-    if x < lo:
+    """Clamp x to [lo, hi] (NaN → lo); return (cell index i in [1, n-3], local t in [0, 1])."""
+    if not x >= lo:
         x = lo
     elif x > hi:
         x = hi
@@ -414,7 +421,8 @@ def geometry_eval(packed, q_hip, q_knee, l_out, r_out):
         16, node-major: entry ``16 + ((i * n_knee + j) * 3 + f) * M + m`` holds field
         f ∈ {l_mt [m], ∂l/∂q_hip [m], ∂l/∂q_knee [m]} of muscle m at node (i, j).
     q_hip, q_knee : float
-        Joint angles [rad]; clamped to the grid range.
+        Joint angles [rad]; clamped to the grid range (a NaN angle is read as the
+        lower bound, so the kernel never returns NaN).
     l_out : (M,) float64
         Written: l_mt [m].
     r_out : (2 M,) float64
