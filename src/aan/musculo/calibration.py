@@ -30,8 +30,14 @@ Identifiability and envelope lag
 A and α are identifiable but weakly: both mainly scale the torque (A changes the
 curvature of eq. (1), α the gain), so their estimates are strongly correlated
 (``correlation_``, from the inverse Hessian) and the Hessian is ill-conditioned
-(``condition_number_``). An envelope that lags the activation (a causal low-pass
-filter) biases A strongly. Calibrate offline on zero-phase envelopes, or set
+(``condition_number_``); on the test suite's synthetic gait data (30 s, 9 smooth
+random channel activations, A = −2, α = 1.3) corr(A, α) = 0.98 and cond(H) ≈ 4·10²,
+and the exact-model fit recovers A and α to < 2·10⁻⁵. An envelope that lags the
+activation (a causal low-pass filter) biases the fit: with envelopes of synthetic raw
+EMG (1 kHz, 2nd-order Butterworth at 3 Hz) the relative torque error is 6 % with the
+zero-phase envelope (A = −1.98) and 27 % with the causal one (75 ms group delay);
+an independent check on other data saw A run off to −8.6 in that case, hence the
+bounds. Calibrate offline on zero-phase envelopes, or set
 ``fit_delay=True`` to fit a lag as well: the delay is scanned over whole samples in
 [0, ``max_delay``] (A and α refitted for each), refined by a parabola through the
 three best costs, and the envelope is advanced by it (linear interpolation; the

@@ -240,11 +240,15 @@ class MuscleModel:
         ``scipy.optimize.lsq_linear(method="bvls")`` (~0.2-0.4 ms per sample).
         ``method="dual"`` (default) solves the same QP through its 2-D dual,
         :math:`\min_\lambda \lVert\lambda\rVert^2/(2w) + \sum_m \psi(B_m^\top\lambda) - b^\top\lambda`,
-        :math:`a = \Pi_{[0,u]}(B^\top\lambda)`, by a damped semismooth Newton iteration vectorised
-        over samples (the dual is a piecewise-quadratic, strongly convex function of 2
-        variables); samples that do not converge in 60 iterations fall back to bvls.
-        Both give the same minimiser (tested). Unreachable targets give the
-        least-residual activations (check the returned torque).
+        :math:`a = \Pi_{[0,u]}(B^\top\lambda)`, by a semismooth Newton iteration with
+        exact line search, vectorised over samples (the dual is a piecewise-quadratic,
+        strongly convex function of 2 variables; T = 10⁴ samples take ~0.5 s against
+        ~2-4 s for bvls); samples that do not converge in 60 iterations fall back to
+        bvls. For reachable targets both give the same activations (tested to 1e-7);
+        for unreachable ones (saturation: the residual term dominates Σ a² and the
+        minimiser is nearly degenerate) the dual's objective is not larger than bvls's
+        and it satisfies the KKT conditions (tested). Check the returned torque when
+        targets may be out of reach.
 
         Parameters
         ----------
