@@ -46,7 +46,7 @@ def _muscle_block_torque(pb, off, t, trial, x, out):
     og = off + int(pb[off + 5])
     om = off + int(pb[off + 6])
     ot = off + int(pb[off + 7])
-    k = min(max(trial, 0), nt - 1)
+    k = int(min(max(trial, 0), nt - 1))  # the engine passes the trial index as a float
     s = t / dt
     if s <= 0.0:
         i, a = 0, 0.0

@@ -200,8 +200,17 @@ class HipKneeRobot:
     def __repr__(self):
         return f"HipKneeRobot(leg={self.leg!r}, friction={self.friction!r})"
 
+    @classmethod
+    def leg_alone(cls, leg: "LegParams", g: float = 9.81) -> "HipKneeRobot":
+        """The subject's leg without the robot and without friction (its own inverse dynamics)."""
+        r = cls(leg, friction=FrictionParams((0.0, 0.0), (0.0, 0.0)), g=g)
+        object.__setattr__(r, "_leg_only", True)
+        return r
+
     def links(self) -> tuple[Segment, Segment]:
-        """The combined (robot + leg) thigh and shank."""
+        """The combined (robot + leg) thigh and shank (the leg's alone for :meth:`leg_alone`)."""
+        if getattr(self, "_leg_only", False):
+            return self.leg.thigh, self.leg.shank
         if self.leg is None:
             return self.robot_thigh, self.robot_shank
         return combine(self.robot_thigh, self.leg.thigh), combine(self.robot_shank, self.leg.shank)
