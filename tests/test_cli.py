@@ -1,6 +1,7 @@
 """The CLI contract that outside checks rely on (`aan run ... --json`, `--set`, errors)."""
 
 import json
+import math
 
 import pytest
 from typer.testing import CliRunner
@@ -98,3 +99,64 @@ def test_run_out_dir_writes_tables(tmp_path):
     assert (tmp_path / "figure.png").stat().st_size > 1000
     d = json.loads((tmp_path / "metrics.json").read_text())
     assert set(d["runs"]) == {"cao", "mann"}
+
+
+def _strict_json(text):
+    """Exactly one JSON object on stdout, with no NaN or infinity anywhere."""
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    assert len(lines) == 1, "exactly one JSON object on stdout"
+
+    def bad(c):
+        raise AssertionError(f"non-finite number {c} in the JSON")
+
+    return json.loads(lines[0], parse_constant=bad)
+
+
+HAN_TRIAL_KEYS = {"cartesian_error_mean", "cartesian_rms", "energy", "r_tangential", "r_vertical", "L", "gamma", "eta"}
+
+
+def _check_han_trials(trials, n):
+    assert len(trials) == n
+    for t in trials:
+        assert HAN_TRIAL_KEYS <= set(t)
+        assert len(t["L"]) == 2
+        for k in HAN_TRIAL_KEYS - {"L"}:
+            assert isinstance(t[k], float) and math.isfinite(t[k])
+        assert t["cartesian_rms"] >= t["cartesian_error_mean"] > 0 and t["energy"] > 0
+
+
+def test_han_case1_json_contract():
+    r = _run("run", "han2023/case1", "--json", "--set", "operations=2")
+    assert r.exit_code == 0, r.output
+    d = _strict_json(r.stdout)
+    _check_han_trials(d["trials"], 2)
+    assert "subjects" not in d  # only the subjects scenario adds per-subject statistics
+
+
+def test_han_subjects_json_has_per_subject_statistics():
+    r = _run("run", "han2023/subjects", "--json", "--set", "operations=8")
+    assert r.exit_code == 0, r.output
+    d = _strict_json(r.stdout)
+    _check_han_trials(d["trials"], 8)  # subject 1's operations, as for the cases
+    subjects = d["subjects"]
+    assert [s["subject"] for s in subjects] == list(range(1, 9))
+    for s in subjects:
+        for name in ("error", "effort"):
+            for stat in ("first4", "last4"):
+                assert math.isfinite(s[f"{name}_{stat}"]) and s[f"{name}_{stat}"] > 0
+            for test in ("anova", "tukey"):
+                assert 0.0 <= s[f"{name}_p_{test}"] <= 1.0
+        assert s["diverged"] is False and s["holds"] == 0
+    # subject 1's statistics are those of its trials in the same object
+    e = [t["cartesian_error_mean"] for t in d["trials"]]
+    assert subjects[0]["error_first4"] == pytest.approx(sum(e[:4]) / 4, rel=1e-12)
+    assert subjects[0]["error_last4"] == pytest.approx(sum(e[-4:]) / 4, rel=1e-12)
+
+
+def test_han_text_output_prints_the_han_metrics():
+    """Without --json a scenario's own metrics are tabled (not Cao's columns): the values of the JSON, 4 digits."""
+    r = _run("run", "han2023/case1", "--set", "operations=1")
+    assert r.exit_code == 0, r.output
+    t = _strict_json(_run("run", "han2023/case1", "--json", "--set", "operations=1").stdout)["trials"][0]
+    assert "gamma" in r.stdout and "energy" in r.stdout
+    assert f"{t['cartesian_error_mean']:.4g}" in r.stdout and f"{t['energy']:.4g}" in r.stdout

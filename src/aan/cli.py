@@ -93,6 +93,11 @@ def run(scenario_id: str = typer.Argument(..., help="scenario id, e.g. cao2021/3
     primary = results[sc.primary][2] if sc.primary in results else next(iter(results.values()))[2]
     payload = {"scenario": sc.id, "version": sc.version, "settings": settings, "trials": primary,
                "runs": {name: {"label": r.label, "trials": m} for name, (r, _, m) in results.items()}}
+    extra = sc.run_summary(results) if sc.run_summary is not None else {}
+    clash = sorted(set(extra) & set(payload))
+    if clash:  # a scenario bug, not a user error
+        raise RuntimeError(f"{sc.id}: run_summary may not replace the keys {clash}")
+    payload |= extra
     if out_dir is not None:
         from .report.figures import plot_runs
 
@@ -106,24 +111,50 @@ def run(scenario_id: str = typer.Argument(..., help="scenario id, e.g. cao2021/3
         sys.stdout.write(json.dumps(payload, allow_nan=False) + "\n")
         return
     for name, (r, res, metrics) in results.items():
-        t = Table("trial", "s(T) [rad]", "mean s [rad]", "mean K [N m/rad]", "mean τ_i [N m]", "w",
-                  title=f"{sc.id} — {r.label}")
-        for m in metrics:
-            K = m.get("stiffness_mean")
-            t.add_row(str(m["trial"]), _v(m["error_end"]), _v(m["error_mean"]),
-                      "–" if K is None else "[" + "; ".join(_v(row, 3)[1:-1] for row in K) + "]",
-                      _v(m["interaction_mean"]), "–" if m["w"] is None else f"{m['w']:.4f}")
-        out.print(t)
+        if metrics and "error_end" not in metrics[0]:
+            out.print(_generic_table(metrics, f"{sc.id} — {r.label}"))
+        else:
+            t = Table("trial", "s(T) [rad]", "mean s [rad]", "mean K [N m/rad]", "mean τ_i [N m]", "w",
+                      title=f"{sc.id} — {r.label}")
+            for m in metrics:
+                K = m.get("stiffness_mean")
+                t.add_row(str(m["trial"]), _v(m["error_end"]), _v(m["error_mean"]),
+                          "–" if K is None else "[" + "; ".join(_v(row, 3)[1:-1] for row in K) + "]",
+                          _v(m["interaction_mean"]), "–" if m["w"] is None else f"{m['w']:.4f}")
+            out.print(t)
         events = res.counters.sum(axis=(0, 1))
         if events.any() or res.diverged.any():
             err.print(f"[yellow]safety stage:[/yellow] {dict(zip(res.counter_names, events.tolist()))}; "
                       f"diverged trials: {int(res.diverged.sum())}")
+    for key, rows in extra.items():
+        if isinstance(rows, list) and rows and all(isinstance(row, dict) for row in rows):
+            out.print(_generic_table(rows, f"{sc.id} — {key}"))
     if out_dir is not None:
         err.print(f"wrote {out_dir}/")
 
 
 def _v(v, nd=4):
     return "[" + ", ".join(f"{x:.{nd}f}" for x in v) + "]"
+
+
+def _cell(v) -> str:
+    if isinstance(v, bool) or isinstance(v, (int, str)):
+        return str(v)
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_cell(x) for x in v) + "]"
+    return str(v)
+
+
+def _generic_table(rows: list[dict], title: str) -> Table:
+    """One column per key of the rows (the metrics of a scenario without a table of its own); columns that are
+    zero or false throughout (event counters, flags) are left out: --json has them all."""
+    keys = [k for k in rows[0] if any(not (isinstance(r.get(k), (bool, int)) and not r.get(k)) for r in rows)]
+    t = Table(*(Column(k.replace("_", " "), overflow="fold") for k in keys), title=title)
+    for row in rows:
+        t.add_row(*(_cell(row.get(k, "–")) for k in keys))
+    return t
 
 
 @app.command()

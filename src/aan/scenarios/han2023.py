@@ -292,6 +292,12 @@ def subject_statistics(result) -> list[dict]:
     return rows
 
 
+def _subjects_summary(results) -> dict:
+    """``aan run han2023/subjects --json``: per-subject statistics beside the trials of subject 1."""
+    (_, res, _), = results.values()
+    return {"subjects": subject_statistics(res)}
+
+
 def _report_subjects(vlabel, results, expected, vdir, out):
     import matplotlib.pyplot as plt
 
@@ -328,9 +334,11 @@ def _report_subjects(vlabel, results, expected, vdir, out):
 
 register(Scenario(
     id="han2023/subjects", version=1, title="8 braced subjects (Table II), 24 operations each (work in progress)",
-    paper=PAPER, settings=_settings(operations=24) | {
+    paper=PAPER, settings=_settings() | {
+        "operations": S(24, "-", "Han 2023 §IV-B: 20–30", "operations per subject (the statistics compare the "
+                        "first 4 with the last 4: below 8 the two groups overlap)", kind="int", lo=1, hi=10000),
         "seed": S(2023, "-", "a documented choice", "seed of the subjects' random traits", kind="int", lo=0)},
     build=_build_subjects, primary="subjects", figure="Fig. 9",
     expected={"variants": {"default": {}}, "values": {"default": {}}},
-    metrics=han_trial_metrics, report=_report_subjects,
+    metrics=han_trial_metrics, report=_report_subjects, run_summary=_subjects_summary,
 ))

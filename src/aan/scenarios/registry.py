@@ -137,6 +137,9 @@ class Scenario:
     #: report hook (variant label, [(run, result, metrics)], expected, folder) -> markdown lines;
     #: default: Cao-style table and Figs. 4–7-style figure
     report: Callable | None = None
+    #: extra top-level keys of ``aan run --json`` (and tables in text mode): {name: (run, result, metrics)} -> dict,
+    #: e.g. per-subject statistics; may not replace the standard keys (scenario, version, settings, trials, runs)
+    run_summary: Callable | None = None
 
     def trial_metrics(self, result) -> list[dict]:
         from ..metrics import trial_metrics
