@@ -1,6 +1,6 @@
 """Registered, versioned paper reproductions."""
 
-from . import cao2021, han2023  # noqa: F401  (register the cao2021/* and han2023/* scenarios)
+from . import cao2021, han2023, xu2023  # noqa: F401  (register the cao2021/*, han2023/*, xu2023/* scenarios)
 from .registry import Run, Scenario, Setting, all_scenarios, get, register
 
 __all__ = ["Run", "Scenario", "Setting", "all_scenarios", "get", "register"]

@@ -277,7 +277,8 @@ def _settings(**overrides):
         "lam": S(5.0, "1/s", "not given (independent check)", "Λ of e = q̃̇ + Λq̃", lo=0.0, open_interval=True),
         "KD0": S(20.0, "N m s/rad", "not given; Fig. 7 starts near 20", "initial feedback gain", lo=0.0,
                  open_interval=True),
-        "model_error": S(0.2, "-", "independent check: 20 %", "relative error of M̂, Ĉ, Ĝ, f̂", lo=0.0, hi=0.9),
+        "model_error": S(0.2, "-", "independent check: 20 %", "relative error of M̂, Ĉ, Ĝ, f̂: the model's masses, "
+                         "inertias and friction are (1 − model_error) times the plant's", lo=-0.9, hi=0.9),
         "compensation": S(1.0, "-", "eq. (17)", "weight on −τ̂_h", lo=0.0),
         "deformation": S(True, "-", "Xu 2023 §3", "trajectory deformation on", kind="bool"),
         "adapt": S(True, "-", "Xu 2023 eq. (21)", "feedback-gain modification on", kind="bool"),
@@ -397,8 +398,9 @@ register(Scenario(
                                                     kind="str"),
                                     repetitions=S(3, "-", "Xu 2023 §5 (each trial 3 times)", "repetitions",
                                                   kind="int", lo=1, hi=10)),
-    build=_build_table1, primary="proposed-subject1-1", expected={"values": {"default": {"table1": PAPER_TABLE1}}},
-    metrics=xu_trial_metrics, report=lambda *a: _report(*a),
+    build=_build_table1, primary="proposed-subject1-1", expected={"values": {"default": {"table1": PAPER_TABLE1}, "exact model": {"table1": PAPER_TABLE1}},
+                                                  "variants": {"default": {}, "exact model": {"model_error": 0.0}}},
+    metrics=xu_trial_metrics, report=lambda *a: _report(*a), run_summary=table1_summary,
 ))
 for _k in range(3):
     register(Scenario(

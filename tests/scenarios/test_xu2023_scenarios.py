@@ -1,0 +1,56 @@
+"""Xu 2023 scenarios: fast subsets of each (the full reproductions are marked slow)."""
+
+import numpy as np
+import pytest
+
+from aan.scenarios import get
+
+
+def execute(sid, **overrides):
+    sc = get(sid)
+    out = []
+    for run in sc.runs(overrides):
+        res = run.execute()
+        out.append((run, res, sc.trial_metrics(res)))
+    return out
+
+
+@pytest.fixture(scope="module")
+def subject1():
+    return execute("xu2023/subject1", participation="[0.5, 0.5]", cycles=2)
+
+
+def test_subject_run_is_stable_and_tracks_within_e_star(subject1):
+    run, res, metrics = subject1[0]
+    assert not res.diverged.any() and res.counters.sum() == 0
+    for m in metrics:
+        assert all(e <= run.info["meta"]["e_star"] for e in m["error_mean"])
+        assert all(np.isfinite(m["dsj"])) and all(np.isfinite(m["epud"]))
+
+
+def test_emg_estimate_follows_the_subjects_torque(subject1):
+    """τ̂_h (calibrated EMG model, causal chain) against the subject's true muscle torque τ_h."""
+    run, res, _ = subject1[0]
+    cal = run.info["meta"]["calibration"]
+    assert cal["rel_error"] < 0.3
+    for j in (1, 2):
+        th = res.signal(f"tau_h{j}", 1)
+        est = res.signal(f"tau_hat{j}", 1)
+        assert np.corrcoef(th, est)[0, 1] > 0.8
+
+
+def test_deformation_happens_and_returns_to_the_reference(subject1):
+    run, res, _ = subject1[0]
+    phi = np.stack([res.signal("phi1", 1), res.signal("phi2", 1)])
+    assert np.max(np.abs(phi)) > 1e-3           # the subject's torque deforms the task
+    assert np.max(np.abs(phi[:, -5:])) < 1e-9   # and the task ends on the reference (straddling window undeformed)
+
+
+def test_gain_adaptation_lowers_KD_after_a_rise_and_raises_it_after_a_fall():
+    (run, res, metrics), = execute("xu2023/gain-adaptation", participation="[0.3, 0.6, 0.3, 0.3]")
+    KD = np.array([[m["KD1"], m["KD2"]] for m in metrics])
+    assert np.all(KD[2] < KD[1])        # effort rose in task 2 → K_D of task 3 falls
+    assert np.all(KD[3] > KD[2])        # effort fell in task 3 → K_D of task 4 rises
+    assert np.all(KD > 0)
+    for m in metrics:
+        assert all(e <= run.info["meta"]["e_star"] for e in m["error_mean"])
