@@ -54,3 +54,28 @@ def test_gain_adaptation_lowers_KD_after_a_rise_and_raises_it_after_a_fall():
     assert np.all(KD > 0)
     for m in metrics:
         assert all(e <= run.info["meta"]["e_star"] for e in m["error_mean"])
+
+
+def test_table1_json_contract_and_orderings():
+    """`aan run xu2023/table1 --json` (one task per subject, one repetition): the methods object,
+    finite values, and the orderings the report states (smoothness and compliance)."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from aan.cli import app
+
+    res = CliRunner().invoke(app, ["run", "xu2023/table1", "--json", "--set", "repetitions=1",
+                                   "--set", "participation=[0.5]", "--set", "cycles=2"])
+    assert res.exit_code == 0, res.output
+    payload = json.loads(res.stdout)
+    methods = payload["methods"]
+    for meth in ("proposed", "admittance"):
+        for key in ("dsj", "epud", "rmse", "normalized_emg"):
+            v = methods[meth][key]
+            assert len(v) == 2 and all(np.isfinite(v))
+    p, a = methods["proposed"], methods["admittance"]
+    assert all(p["dsj"][j] < a["dsj"][j] for j in range(2))
+    assert all(p["epud"][j] < a["epud"][j] for j in range(2))
+    # the subject's drive is prescribed: its EMG is the same under both controllers
+    np.testing.assert_allclose(p["normalized_emg"], a["normalized_emg"], rtol=1e-12)
