@@ -13,6 +13,7 @@ Ratios, not absolute numbers, are what carry across machines.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -84,7 +85,33 @@ def han_benchmarks(*, batch: int = 1000, repeats: int = 3) -> dict:
     return {"han_single_steps_per_s": single, "han_batch_steps_per_s": batched}
 
 
-def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True) -> dict:
+def _xu_run(run, batch: int, workspace=None):
+    q0 = np.tile(np.asarray(run.q0, float), (batch, 1))
+    t0 = time.perf_counter()
+    simulate(run.robot, run.patient, run.reference, run.controller, q0=q0, qd0=run.qd0, options=run.options,
+             safety=run.safety, workspace=workspace)
+    return time.perf_counter() - t0
+
+
+def xu_benchmarks(*, batch: int = 64, repeats: int = 3) -> dict:
+    """Steps/s of the Xu closed loop: hip–knee robot + leg, 14 MyoLeg muscles evaluated twice per stage
+    (the subject and the EMG estimate), deformation and gain adaptation on; 5 s gait cycles at 1 ms.
+
+    The batch is smaller than Han's: each robot's controller row carries the muscle tables (~2.6 MB).
+    """
+    from .scenarios import get
+
+    run, = get("xu2023/subject1").runs({"participation": "[0.5, 0.5]", "cycles": 1, "record_every": 10})
+    run.options = replace(run.options, record_every=0)
+    _xu_run(run, 1)  # compile
+    steps = 2 * 5000
+    single = max(steps / _xu_run(run, 1) for _ in range(repeats))
+    ws = Workspace()
+    batched = max(batch * steps / _xu_run(run, batch, ws) for _ in range(max(1, repeats - 1)))
+    return {"xu_single_steps_per_s": single, "xu_batch_steps_per_s": batched, "xu_batch_size": batch}
+
+
+def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu: bool = True) -> dict:
     """Return single- and batch-robot step rates and the speed-up over solve_ivp."""
     _run(1, 1, 0.01)  # compile
     _run(2, 1, 0.01)
@@ -108,4 +135,6 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True) -> 
     }
     if han:
         out |= han_benchmarks(batch=batch, repeats=repeats)
+    if xu:
+        out |= xu_benchmarks(repeats=repeats)
     return out
