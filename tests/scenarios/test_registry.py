@@ -17,9 +17,13 @@ from aan.patients import CaoPiecewiseTorque
 from aan.scenarios import Scenario, all_scenarios, register
 
 IDS = ["cao2021/3.1", "cao2021/3.2", "cao2021/3.3", "cao2021/3.4", "han2023/case1", "han2023/case2",
-       "han2023/case3", "han2023/subjects"]
+       "han2023/case3", "han2023/subjects", "xu2023/gain-adaptation", "xu2023/subject1", "xu2023/subject2",
+       "xu2023/subject3", "xu2023/table1"]
 CAO_FAST = {"trials": 2, "trial_period": 2.0}
-FAST = {sid: CAO_FAST if sid.startswith("cao") else {"operations": 2} for sid in IDS}
+XU_FAST = {"participation": "[0.5, 0.5]", "cycles": 1}
+FAST = {sid: CAO_FAST if sid.startswith("cao") else XU_FAST if sid.startswith("xu") else {"operations": 2}
+        for sid in IDS}
+FAST["xu2023/table1"] = dict(XU_FAST, repetitions=1)
 
 
 def test_registered_ids():

@@ -267,7 +267,7 @@ def _session(spec, v, emg_seed):
 
 def _settings(**overrides):
     base = {
-        "participation": S([0.5, 0.5, 0.5], "-", "not given; subject's spec by default",
+        "participation": S("[0.5, 0.5, 0.5]", "-", "not given; subject's spec by default",
                            "voluntary torque per task as a fraction of the leg's need (empty list: subject's)",
                            kind="str"),
         "cycles": S(2, "-", "not given", "gait cycles per task", kind="int", lo=1, hi=6),
@@ -394,7 +394,7 @@ def table1_summary(results) -> dict:
 
 register(Scenario(
     id="xu2023/table1", version=1, title="Table 1: proposed vs admittance, 3 subjects × 3 repetitions",
-    paper=PAPER, settings=_settings(participation=S([], "-", "each subject's own", "participation per task",
+    paper=PAPER, settings=_settings(participation=S("[]", "-", "each subject's own", "participation per task (JSON list)",
                                                     kind="str"),
                                     repetitions=S(3, "-", "Xu 2023 §5 (each trial 3 times)", "repetitions",
                                                   kind="int", lo=1, hi=10)),
@@ -405,16 +405,18 @@ register(Scenario(
 for _k in range(3):
     register(Scenario(
         id=f"xu2023/subject{_k + 1}", version=1, title=f"Figs. 4–6: {SUBJECTS[_k].name}, proposed controller",
-        paper=PAPER, settings=_settings(participation=S([], "-", "the subject's own", "participation per task",
+        paper=PAPER, settings=_settings(participation=S("[]", "-", "the subject's own", "participation per task (JSON list)",
                                                         kind="str")),
         build=_build_subject(_k), primary="proposed", metrics=xu_trial_metrics, report=lambda *a: _report(*a),
+        expected={"variants": {"default": {}}},
     ))
 register(Scenario(
     id="xu2023/gain-adaptation", version=1, title="Fig. 7: K_D follows a rise and fall of voluntary effort",
-    paper=PAPER, settings=_settings(participation=S([0.3, 0.45, 0.6, 0.45, 0.3], "-",
+    paper=PAPER, settings=_settings(participation=S("[0.3, 0.45, 0.6, 0.45, 0.3]", "-",
                                                     "not given; a rise and fall (Fig. 7)",
                                                     "participation per task", kind="str")),
     build=_build_gain, primary="proposed", metrics=xu_trial_metrics, report=lambda *a: _report(*a),
+    expected={"variants": {"default": {}}},
 ))
 
 
