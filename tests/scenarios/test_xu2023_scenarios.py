@@ -56,6 +56,7 @@ def test_gain_adaptation_lowers_KD_after_a_rise_and_raises_it_after_a_fall():
         assert all(e <= run.info["meta"]["e_star"] for e in m["error_mean"])
 
 
+@pytest.mark.slow  # ~90 s (three EMG calibrations and two more kernel compiles); the registry test runs table1 fast
 def test_table1_json_contract_and_orderings():
     """`aan run xu2023/table1 --json` (one task per subject, one repetition): the methods object,
     finite values, and the orderings the report states (smoothness and compliance)."""
