@@ -86,3 +86,16 @@ def choice(name: str, value: str, options: Iterable[str]) -> str:
     if value not in opts:
         raise ConfigError(f"{name} must be one of {opts}, got {value!r}")
     return value
+
+
+def pair(name: str, value, check=positive) -> tuple:
+    """A tuple of exactly 2 floats, each passing ``check`` (e.g. :func:`positive`, :func:`nonnegative`)."""
+    try:
+        v = tuple(float(x) for x in value)
+    except TypeError:
+        raise ConfigError(f"{name} must be a list of 2 numbers, got {value!r}") from None
+    if len(v) != 2:
+        raise ConfigError(f"{name} must have 2 entries, got {v}")
+    for i, x in enumerate(v):
+        check(f"{name}[{i}]", x)
+    return v

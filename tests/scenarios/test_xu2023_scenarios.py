@@ -24,14 +24,14 @@ def test_subject_run_is_stable_and_tracks_within_e_star(subject1):
     run, res, metrics = subject1[0]
     assert not res.diverged.any() and res.counters.sum() == 0
     for m in metrics:
-        assert all(e <= run.info["meta"]["e_star"] for e in m["error_mean"])
+        assert all(e <= run.meta["e_star"] for e in m["error_mean"])
         assert all(np.isfinite(m["dsj"])) and all(np.isfinite(m["epud"]))
 
 
 def test_emg_estimate_follows_the_subjects_torque(subject1):
     """τ̂_h (calibrated EMG model, causal chain) against the subject's true muscle torque τ_h."""
     run, res, _ = subject1[0]
-    cal = run.info["meta"]["calibration"]
+    cal = run.meta["calibration"]
     assert cal["rel_error"] < 0.3
     for j in (1, 2):
         th = res.signal(f"tau_h{j}", 1)
@@ -53,7 +53,7 @@ def test_gain_adaptation_lowers_KD_after_a_rise_and_raises_it_after_a_fall():
     assert np.all(KD[3] > KD[2])        # effort fell in task 3 → K_D of task 4 rises
     assert np.all(KD > 0)
     for m in metrics:
-        assert all(e <= run.info["meta"]["e_star"] for e in m["error_mean"])
+        assert all(e <= run.meta["e_star"] for e in m["error_mean"])
 
 
 @pytest.mark.slow  # ~90 s (three EMG calibrations and two more kernel compiles); the registry test runs table1 fast

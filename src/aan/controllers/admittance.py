@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from .._validate import ConfigError, nonnegative, positive
+from .._validate import ConfigError, nonnegative, pair
 from ..sim._stack import stack_array
 from ..sim.components import Adapter, Controller
 from .xu2023 import slotine_li
@@ -89,15 +89,6 @@ def admittance_zdot(pc, x, oz, u, d, dx, w):
         dx[oz + 2 + j] = (w[W_TH + j] - pc[O_DD + j] * va - pc[O_KDD + j] * xa) / pc[O_MD + j]
 
 
-def _pair(name, v):
-    v = tuple(float(x) for x in v)
-    if len(v) != 2:
-        raise ConfigError(f"{name} must have 2 entries, got {v}")
-    for i, x in enumerate(v):
-        positive(f"{name}[{i}]", x)
-    return v
-
-
 @dataclass(frozen=True)
 class AdmittanceGains:
     """Admittance baseline gains. SI units; tuned once by the rule in the module docstring.
@@ -118,7 +109,7 @@ class AdmittanceGains:
 
     def __post_init__(self):
         for name in ("lam", "KD", "Md", "Dd", "Kd"):
-            object.__setattr__(self, name, _pair(name, getattr(self, name)))
+            object.__setattr__(self, name, pair(name, getattr(self, name)))
         nonnegative("emg_gain", self.emg_gain)
         if not 0.0 < self.min_scale <= 1.0:
             raise ConfigError(f"min_scale must lie in (0, 1], got {self.min_scale}")

@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from .._validate import ConfigError, choice, finite, positive
+from .._validate import ConfigError, choice, finite, pair, positive
 from ..robots.arm2 import P_L1, P_L2, Arm2Params
 from ..robots.sea import HAN_LINKS
 from ..sim.components import Adapter, Controller, zdot_none
@@ -223,12 +223,7 @@ class HanGains:
     def __post_init__(self):
         positive("lam", self.lam)
         for name in ("L0", "Q_K", "Q_D", "Q_tau"):
-            v = tuple(float(x) for x in getattr(self, name))
-            if len(v) != 2:
-                raise ConfigError(f"{name} must have 2 entries, got {v}")
-            for i, x in enumerate(v):
-                positive(f"{name}[{i}]", x)
-            object.__setattr__(self, name, v)
+            object.__setattr__(self, name, pair(name, getattr(self, name)))
         finite("gamma0", self.gamma0)
         lo, hi = (float(b) for b in self.L_bounds)
         if not 0 < lo <= hi:

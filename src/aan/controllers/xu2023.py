@@ -39,15 +39,15 @@ law divides by u_{i−1}), ω clamped inside (−1, 1) and K_D kept ≥ ``KD_min
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass, field
 
 import numba as nb
 import numpy as np
 
-from .._validate import ConfigError, choice, finite, nonnegative, positive
+from .._validate import ConfigError, choice, nonnegative, pair, positive
 from ..sim._stack import stack_array
 from ..sim.components import Adapter, Controller, zdot_none
+from ..sim.tables import table_cell
 from ..trajectories.deformation import DeformationShape, deformation_eval, phase_windows
 
 # ---------------------------------------------------------------------------
@@ -99,16 +99,8 @@ def _no_estimate(pc, off, t, trial, x, out):
 @nb.njit(cache=True, inline="always")
 def _tabulated_estimate(pc, off, t, trial, x, out):
     """Linear interpolation of a torque table [dt, n, τ1..., τ2...] at time t (held at the ends)."""
-    dt = pc[off]
     n = int(pc[off + 1])
-    s = t / dt
-    if s <= 0.0:
-        i, a = 0, 0.0
-    elif s >= n - 1:
-        i, a = n - 2, 1.0
-    else:
-        i = int(s)
-        a = s - i
+    i, a = table_cell(t, pc[off], n)
     out[0] = (1 - a) * pc[off + 2 + i] + a * pc[off + 3 + i]
     out[1] = (1 - a) * pc[off + 2 + n + i] + a * pc[off + 3 + n + i]
 
@@ -315,12 +307,7 @@ class XuGains:
 
     def __post_init__(self):
         for name in ("lam", "KD0"):
-            v = tuple(float(x) for x in getattr(self, name))
-            if len(v) != 2:
-                raise ConfigError(f"{name} must have 2 entries, got {v}")
-            for i, x in enumerate(v):
-                positive(f"{name}[{i}]", x)
-            object.__setattr__(self, name, v)
+            object.__setattr__(self, name, pair(name, getattr(self, name)))
         nonnegative("compensation", self.compensation)
         positive("delta", self.delta)
         choice("norm", self.norm, ("2", "fro", "max"))

@@ -30,6 +30,7 @@ from .._validate import ConfigError, positive
 from ..musculo.model import muscle_torque
 from ..sim._stack import stack_array
 from ..sim.components import Patient
+from ..sim.tables import table_cell
 
 HEADER = 8
 MAX_MUSCLES = 24
@@ -47,14 +48,7 @@ def _muscle_block_torque(pb, off, t, trial, x, out):
     om = off + int(pb[off + 6])
     ot = off + int(pb[off + 7])
     k = int(min(max(trial, 0), nt - 1))  # the engine passes the trial index as a float
-    s = t / dt
-    if s <= 0.0:
-        i, a = 0, 0.0
-    elif s >= n - 1:
-        i, a = n - 2, 1.0
-    else:
-        i = int(s)
-        a = s - i
+    i, a = table_cell(t, dt, n)
     act = stack_array(24)  # MAX_MUSCLES (a literal: the stack size is a compile-time constant)
     l_scr = stack_array(24)
     r_scr = stack_array(48)

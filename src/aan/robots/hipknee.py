@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from .._validate import nonnegative, positive
+from .._validate import nonnegative, pair, positive
 from .arm2 import N_MCG, N_PARAMS, Arm2Params, mcg
 
 # packed layout: arm2 packed (N_PARAMS) | b1 b2 | fc1 fc2 | v_s
@@ -129,12 +129,7 @@ class FrictionParams:
 
     def __post_init__(self):
         for name in ("viscous", "coulomb"):
-            v = tuple(float(x) for x in getattr(self, name))
-            if len(v) != 2:
-                raise ValueError(f"friction {name} must have 2 entries, got {v}")
-            for i, x in enumerate(v):
-                nonnegative(f"friction {name}[{i}]", x)
-            object.__setattr__(self, name, v)
+            object.__setattr__(self, name, pair(f"friction {name}", getattr(self, name), nonnegative))
         positive("friction smoothing", self.smoothing)
 
     def scaled(self, factor: float) -> "FrictionParams":

@@ -109,12 +109,13 @@ class Run:
     safety: SafetyConfig
     robot_params: Any = None  # per-robot plant parameters (a cohort), default robot.packed()
     info: dict = field(default_factory=dict)  # what the builder derived (e.g. stability bounds), for reports
+    meta: dict = field(default_factory=dict)  # JSON-able values copied into the result's ``meta`` (for metrics)
 
     def execute(self, progress: Callable | None = None) -> SimulationResult:
         res = simulate(self.robot, self.patient, self.reference, self.controller,
                        q0=self.q0, qd0=self.qd0, options=self.options, safety=self.safety,
                        robot_params=self.robot_params, progress=progress)
-        res.meta.update(run=self.name, label=self.label)
+        res.meta.update(self.meta, run=self.name, label=self.label)
         return res
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from .._validate import ConfigError
 from ..controllers.admittance import AdmittanceController, AdmittanceGains
 from ..controllers.xu2023 import XuController, XuGains
-from ..robots.hipknee import FrictionParams, HipKneeRobot, LegParams
+from ..robots.hipknee import HipKneeRobot, LegParams
 from ..sim import SafetyConfig, SimOptions
 from .registry import Run, Scenario, Setting, register
 
@@ -192,15 +192,6 @@ def prepare_session(spec: SubjectSpec, *, participation, period: float, cycles: 
 # ---------------------------------------------------------------------------
 # Runs
 # ---------------------------------------------------------------------------
-class XuRun(Run):
-    """A run that carries the session's per-task EMG levels into the result's metadata."""
-
-    def execute(self, progress=None):
-        res = super().execute(progress)
-        res.meta.update(self.info.get("meta", {}))
-        return res
-
-
 def _model_of(plant: HipKneeRobot, error: float) -> HipKneeRobot:
     """The controller's model: masses/inertias and friction scaled by (1 − error)."""
     from ..robots.hipknee import Segment
@@ -209,9 +200,8 @@ def _model_of(plant: HipKneeRobot, error: float) -> HipKneeRobot:
         return Segment(sg.mass * (1 - error), sg.length, sg.com, sg.inertia * (1 - error))
 
     leg = plant.leg
-    m = HipKneeRobot(LegParams(leg.body_mass * (1 - error), leg.height), robot_thigh=scale(plant.robot_thigh),
-                     robot_shank=scale(plant.robot_shank), friction=plant.friction.scaled(1 - error), g=plant.g)
-    return m
+    return HipKneeRobot(LegParams(leg.body_mass * (1 - error), leg.height), robot_thigh=scale(plant.robot_thigh),
+                        robot_shank=scale(plant.robot_shank), friction=plant.friction.scaled(1 - error), g=plant.g)
 
 
 def _joint_emg(norm_emg):
@@ -234,12 +224,13 @@ def _runs_for(session: Session, v: dict, methods, tag: str = ""):
     opts = SimOptions(dt=v["dt"], trial_period=T_task, trials=len(v["participation"]), reset=True,
                       record_every=v["record_every"])
     q0, qd0, _ = session.reference.joint([0.0])
-    info = {"session": session, "meta": {"normalized_emg": _joint_emg(session.norm_emg).tolist(),
+    meta = {"normalized_emg": _joint_emg(session.norm_emg).tolist(),
                                          "calibration": {"A": session.estimator.A_,
                                                          "alpha": session.estimator.alpha_,
                                                          "A_true": spec.A, "alpha_true": spec.alpha,
                                                          "rel_error": session.estimator.rel_error_},
-                                         "e_star": v["e_star"], "subject": spec.name}}
+                                         "e_star": v["e_star"], "subject": spec.name}
+    info = {"session": session}
     runs = []
     if "proposed" in methods:
         est = MuscleEstimate(session.model, session.act_est, ACT_DT, alpha=session.estimator.alpha_)
@@ -249,14 +240,15 @@ def _runs_for(session: Session, v: dict, methods, tag: str = ""):
                         compensation=v["compensation"])
         ctrl = XuController(model=model, reference=session.reference, required_torque=session.required_torque,
                             estimate=est, gains=gains, cycles=v["cycles"])
-        runs.append(XuRun(f"proposed{tag}", f"proposed ({spec.name})", session.plant, patient, session.reference,
-                          ctrl, q0[0], qd0[0], opts, SafetyConfig(), info=dict(info)))
+        runs.append(Run(f"proposed{tag}", f"proposed ({spec.name})", session.plant, patient, session.reference,
+                          ctrl, q0[0], qd0[0], opts, SafetyConfig(), info=dict(info), meta=dict(meta)))
     if "admittance" in methods:
         a_level = _joint_emg(session.norm_emg)
         ctrl = AdmittanceController(model=model, gains=AdmittanceGains(lam=(v["lam"],) * 2, KD=(v["KD0"],) * 2),
                                     activation_level=lambda i: a_level[i][None, :])
-        runs.append(XuRun(f"admittance{tag}", f"admittance ({spec.name})", session.plant, patient,
-                          session.reference, ctrl, q0[0], qd0[0], opts, SafetyConfig(), info=dict(info)))
+        runs.append(Run(f"admittance{tag}", f"admittance ({spec.name})", session.plant, patient,
+                          session.reference, ctrl, q0[0], qd0[0], opts, SafetyConfig(), info=dict(info),
+                          meta=dict(meta)))
     return runs
 
 
@@ -519,8 +511,8 @@ def _report(vlabel, results, expected, vdir, out):
     by_name = {run.name: (run, res, m) for run, res, m in results}
     first_run, first_res, _ = results[0]
     session = first_run.info["session"]
-    cal = first_run.info["meta"]["calibration"]
-    e_star = first_run.info["meta"]["e_star"]
+    cal = first_run.meta["calibration"]
+    e_star = first_run.meta["e_star"]
     if "table1" in expected or any("-" in n for n in by_name):
         summ = table1_summary({n: v for n, v in by_name.items()})["methods"]
         paper = PAPER_TABLE1
