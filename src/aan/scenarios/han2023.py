@@ -185,7 +185,7 @@ def _report(vlabel, results, expected, vdir, out):
 
 
 register(Scenario(
-    id="han2023/case1", version=1, title="Case I: passive human, 32 operations (work in progress)", paper=PAPER,
+    id="han2023/case1", version=1, title="Case I: passive human, 32 operations", paper=PAPER,
     settings=_settings(), build=_build, primary="han", figure="Fig. 6",
     expected={"variants": {"default": {}}, "values": {"default": {"han": {
         "first4": 34.49, "last4": 20.06, "L": "rises (Fig. 6)", "gamma": "falls (Fig. 6)"}}}},
@@ -193,16 +193,16 @@ register(Scenario(
 ))
 
 register(Scenario(
-    id="han2023/case2", version=1, title="Case II: positive human with normal force pulses, 20 operations "
-    "(work in progress)", paper=PAPER, settings=_settings(operations=20, level="positive", pulse_amplitude=5.0),
+    id="han2023/case2", version=1, title="Case II: positive human with normal force pulses, 20 operations",
+    paper=PAPER, settings=_settings(operations=20, level="positive", pulse_amplitude=5.0),
     build=_build, primary="han", figure="Fig. 7",
     expected={"variants": {"default": {}}, "values": {"default": {"han": {
         "last4": "7.33 below the first 4", "L": "η changes rarely", "gamma": "responds to the vertical force"}}}},
     metrics=han_trial_metrics, report=_report,
 ))
 register(Scenario(
-    id="han2023/case3", version=1, title="Case III: passive → positive → active → positive → passive "
-    "(work in progress)", paper=PAPER,
+    id="han2023/case3", version=1, title="Case III: passive → positive → active → positive → passive",
+    paper=PAPER,
     settings=_settings(operations=30, schedule="passive:6,positive:6,active:6,positive:6,passive:6"),
     build=_build, primary="han", figure="Fig. 8",
     expected={"variants": {"default": {}}, "values": {"default": {"han": {
@@ -333,7 +333,7 @@ def _report_subjects(vlabel, results, expected, vdir, out):
 
 
 register(Scenario(
-    id="han2023/subjects", version=1, title="8 braced subjects (Table II), 24 operations each (work in progress)",
+    id="han2023/subjects", version=1, title="8 braced subjects (Table II), 24 operations each",
     paper=PAPER, settings=_settings() | {
         "operations": S(24, "-", "Han 2023 §IV-B: 20–30", "operations per subject (the statistics compare the "
                         "first 4 with the last 4: below 8 the two groups overlap)", kind="int", lo=1, hi=10000),

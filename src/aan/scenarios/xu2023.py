@@ -416,6 +416,24 @@ register(Scenario(
 # Report
 # ---------------------------------------------------------------------------
 ASSUMPTIONS = """\
+**Readings of the printed paper.**
+
+- Eq. (17) as printed (M̂ė + Ĉe + ...) contains q̈ and does not give eq. (37); the Slotine–Li form
+  τ = M̂q̈_r + Ĉq̇_r + Ĝ + f̂ − τ̂_h − K_D e (q̇_r = q̇_d − Λq̃) does, and is used.
+- Eq. (4) is dimensionally wrong; pennation follows the constant-thickness model sin φ = l₀ sin φ₀ / l_m.
+- Eq. (20) writes e_d for τ_d; eq. (35) puts the matrix G inside the scalar ρ (eqs. (10)/(36) are
+  followed); eq. (28) is a third derivative; the stray 1/(αs) of eq. (32) is read as 1/α; eq. (23)'s
+  "q̈" is the jerk.
+- μ = τ_h/τ̂_h pointwise blows up where τ̂_h crosses zero (then Φ follows sign τ̂_h, not the push):
+  μ is taken per deformation window, clip(mean|τ_h| / max(mean|τ_req|, 1 N m), 0, 1), with τ_req the
+  torque the leg needs to walk the reference alone; the paper-literal reading is `mu_mode=pointwise`.
+- ‖G‖ is unstated: the spectral norm (Frobenius is within 0.4 %; the element-wise max is 8× larger).
+  Φ = μδHβτ_h carries an implicit rad/(N m): the explicit `compliance_gain`.
+- τ^exp of eq. (22) is read as a dimensionless expected change of participation (as a 30 N m torque
+  K_D barely moves); u is floored (the law divides by u_(i−1)), |ω| is clamped below 1 and K_D kept positive.
+- Deformation windows: the flexion and extension phase of each joint (four per gait cycle); a window
+  straddling a task boundary is not deformed; the first window of each joint in a task has μ = 0.
+
 **Assumptions (Xu 2023 leaves these unstated).**
 
 - *Robot:* thigh and shank links 4 kg and 3 kg uniform rods, as long as the subject's segments; MR-actuator
