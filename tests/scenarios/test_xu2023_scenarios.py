@@ -80,3 +80,22 @@ def test_table1_json_contract_and_orderings():
     assert all(p["epud"][j] < a["epud"][j] for j in range(2))
     # the subject's drive is prescribed: its EMG is the same under both controllers
     np.testing.assert_allclose(p["normalized_emg"], a["normalized_emg"], rtol=1e-12)
+
+
+@pytest.mark.slow
+def test_table1_full_orderings_as_reported():
+    """The full Table 1 (3 subjects × 3 repetitions): what the report states.
+
+    Default (model 20 % light): the proposed controller is smoother (DSJ) and more compliant (EPUD) at
+    both joints; with an exact model it also tracks better (RMSE) at both joints.
+    """
+    from aan.scenarios.xu2023 import table1_summary
+
+    def summary(**overrides):
+        return table1_summary({run.name: (run, res, m) for run, res, m in execute("xu2023/table1", **overrides)})
+
+    d = summary()["methods"]
+    for k in ("dsj", "epud"):
+        assert all(d["proposed"][k][j] < d["admittance"][k][j] for j in range(2)), k
+    e = summary(model_error=0.0)["methods"]
+    assert all(e["proposed"]["rmse"][j] < e["admittance"]["rmse"][j] for j in range(2))
