@@ -551,7 +551,15 @@ def _report(vlabel, results, expected, vdir, out):
             lines.append(f"- {k.upper()} ({better} is better): hip → {verdict[0]}, knee → {verdict[1]}.")
         lines += ["", "RMSE is taken against each controller's own desired trajectory (deformed q_d for the "
                   "proposed one, q_d* + x_a for admittance); DSJ on that desired trajectory (Savitzky–Golay "
-                  "jerk, peak-to-peak amplitude); EPUD with Δd = desired − reference.", ""]
+                  "jerk, peak-to-peak amplitude); EPUD with Δd = desired − reference.", "",
+                  "Why the RMSE ordering depends on the model (`default` against `exact model`): the "
+                  "proposed law cancels the subject's torque with its EMG estimate τ̂_h, so what is left to "
+                  "track against is the model error plus the estimate's error (14 % here, with a ~40 ms "
+                  "causal lag). Admittance does not cancel τ_h; the subject's torque is assistive (c·τ_req, "
+                  "along the leg's own dynamics), and with a model 20 % too light it partly makes up for "
+                  "the missing model torque, so the admittance loop's net disturbance is small. With an "
+                  "exact model that coincidence is gone and the proposed controller tracks better at both "
+                  "joints, as in the paper. Neither model was tuned to produce either ordering.", ""]
         for rep_name in ("proposed-subject1-1", "admittance-subject1-1"):
             if rep_name in by_name:
                 run, res, _ = by_name[rep_name]
