@@ -23,11 +23,20 @@ def cao_run(options, ctrl=None, safety=SAFETY, **kw):
 
 
 def no_nan(res):
+    """Summaries are NaN-free; traces are NaN-free up to where a robot's trial stopped, and NaN after
+    it (a stopped trial has no samples there: NaN, never zeros that would plot as perfect tracking)."""
     for s in res.summaries:
         for table in (s.mean, s.rms, s.final, s.x_end):
             if np.isnan(table).any():
                 return False
-    return not np.isnan(res.traces).any()
+    every = res.options.record_every
+    for t_i, i in enumerate(res.trace_trials):
+        for b in range(res.batch_size):
+            n_rec = -(-int(res.samples[i, b]) // every)
+            tr = res.traces[t_i, b]
+            if np.isnan(tr[:n_rec]).any() or not np.isnan(tr[n_rec:]).all():
+                return False
+    return True
 
 
 # ---------------------------------------------------------------------------
@@ -153,14 +162,21 @@ def test_brief_torque_factor_configuration_has_no_nan(scenario_results):
 def test_unstable_configuration_is_flagged_and_has_no_nan():
     """w = 0.01 (c ≈ 98) with dt = 10 ms and no effective torque limit: RK4 is unstable every trial."""
     res = cao_run(SimOptions(dt=0.01, trial_period=10.0, trials=3, record_every=1),
-                  ctrl=CaoController(factor=FixedFactor(0.01)), safety=SafetyConfig(torque_limit=(1e200, 1e200)))
+                  ctrl=CaoController(factor=FixedFactor(0.01)),
+                  safety=SafetyConfig(torque_limit=(1e200, 1e200), workspace="off"))
     assert res.diverged.all()
+    assert (res.samples < res.options.steps_per_trial + 1).all()  # every trial stopped early
     assert no_nan(res)
     for s in res.summaries:
         assert np.isfinite(s.x_end).all()  # the last finite state is kept
     rows = trial_metrics(res)
     assert all(r["diverged"] for r in rows)
-    assert not any(np.isnan(v).any() for r in rows for k, v in r.items() if isinstance(v, (list, float)))
+    # no number that looks like a result: the first trial is DIVERGED, the later ones follow a fault
+    assert [r["status"] for r in rows] == ["diverged", "after_fault", "after_fault"]
+    assert all(r[k] is None for r in rows for k in ("error_end", "error_mean", "stiffness_mean", "w"))
+    stop = rows[0]["stopped"]
+    assert stop["status"] == "diverged" and stop["trial"] == 1
+    assert stop["time"] == pytest.approx(res.samples[0, 0] * 0.01) and 0 < stop["time"] < 10.0
     # every summary (RMS included, whose running sum of squares overflows here) stays finite,
     # so a diverged run can still be written as strict JSON and Parquet
     for s in res.summaries:
@@ -174,7 +190,7 @@ def _diverge_then_recover():
     """Trial 1 diverges (w₁ = 1e-6, c ≈ 1e6); trial 2 (w₂ = σ(10 − 10) = 0.5) is stable and runs to T."""
     ctrl = CaoController(factor=TorqueFactor(tau_star=10.0, w_first=1e-6))
     return cao_run(SimOptions(trial_period=2.0, trials=2, record_every=1), ctrl=ctrl,
-                   safety=SafetyConfig(torque_limit=(1e200, 1e200)))
+                   safety=SafetyConfig(torque_limit=(1e200, 1e200), workspace="off"))
 
 
 def _dirty_heap(value, nbytes):

@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 from ..sim.result import SimulationResult
+from .trial import mark_status
 
 
 def han_trial_metrics(result: SimulationResult, robot: int = 0) -> list[dict]:
@@ -34,4 +35,4 @@ def han_trial_metrics(result: SimulationResult, robot: int = 0) -> list[dict]:
             "diverged": bool(result.diverged[i, robot]),
             **{n: int(result.counters[i, robot, j]) for j, n in enumerate(result.counter_names)},
         })
-    return rows
+    return mark_status(rows, result, robot)

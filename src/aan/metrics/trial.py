@@ -10,13 +10,43 @@ Cao 2021 reports, per trial ("iteration"):
 * ``w``: the interaction factor used in the trial.
 
 Means are sample means over the step grid including both endpoints.
+
+A trial in which the robot failed (status ``diverged``, ``out_of_workspace``, ``held`` or
+``after_fault``, see :data:`aan.sim.result.STATUSES`) has no result: :func:`mark_status` sets its
+numbers to ``None`` and says where the robot stopped. Every metrics function here applies it.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..sim.result import SimulationResult
+from ..sim.result import STATUSES, SimulationResult
+
+#: keys a failed trial keeps: what happened, not what it measured
+BOOKKEEPING = frozenset({"trial", "robot", "subject", "status", "stopped", "diverged", "safety_events",
+                         "sensor_holds", "command_holds", "saturations", "rate_limited"})
+
+
+def mark_status(rows: list[dict], result: SimulationResult, robot: int = 0) -> list[dict]:
+    """Add ``status`` to each per-trial row and blank the numbers of failed trials.
+
+    For a row of a trial whose status is not ``ok``, every value except the bookkeeping keys
+    (:data:`BOOKKEEPING`) becomes ``None`` and ``stopped`` gives ``{"status", "trial", "time"}`` of the
+    robot's first failure (``time`` [s] within that trial, ``None`` if that trial ran to its end).
+    Rows are changed in place and returned; applying it twice changes nothing.
+    """
+    st = result.status
+    fault = result.fault(robot)
+    for row in rows:
+        i = row["trial"] - 1
+        name = STATUSES[int(st[i, robot])]
+        row["status"] = name
+        if name != "ok":
+            for k in row:
+                if k not in BOOKKEEPING:
+                    row[k] = None
+            row["stopped"] = fault
+    return rows
 
 
 def trial_metrics(result: SimulationResult, robot: int = 0) -> list[dict]:
@@ -42,7 +72,7 @@ def trial_metrics(result: SimulationResult, robot: int = 0) -> list[dict]:
         row["diverged"] = bool(result.diverged[i, robot])
         row.update({n: int(result.counters[i, robot, j]) for j, n in enumerate(result.counter_names)})
         rows.append(row)
-    return rows
+    return mark_status(rows, result, robot)
 
 
 def stiffness_mean(result: SimulationResult) -> np.ndarray:

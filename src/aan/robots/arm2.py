@@ -22,12 +22,14 @@ with explicit scalar algebra; small-array numpy inside ``@njit`` is ~27x slower.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numba as nb
 import numpy as np
 
 from .._validate import nonnegative, positive
+from ..sim.safety import WorkspaceLimits
 
 # Packed parameter vector layout (derived constants, so the kernels do no redundant work).
 P_A1 = 0  # m1 lc1^2 + m2 (l1^2 + lc2^2) + I1 + I2            [kg m^2]
@@ -154,6 +156,10 @@ class Arm2:
     nx = NX
     state_names = ("q1", "q2", "qd1", "qd2")
     sensor_limits_default = (50.0, 200.0)  # |q| [rad], |q̇| [rad/s]
+    #: Cao 2021's arm is a generic planar chain without joint stops; its §3.4 mAAN transient turns q₁ to
+    #: 11 rad and no reproduction exceeds 3 rad/s. Four turns either way and 50 rad/s flag a runaway.
+    workspace_limits = WorkspaceLimits((-8 * math.pi,) * 2, (8 * math.pi,) * 2, (50.0, 50.0),
+                                       source="assumption: no joint stops in Cao 2021; 4 turns, 50 rad/s")
 
     def __init__(self, params: Arm2Params | None = None):
         self.params = params if params is not None else Arm2Params()

@@ -43,6 +43,7 @@ import numba as nb
 import numpy as np
 
 from .._validate import nonnegative, pair, positive
+from ..sim.safety import WorkspaceLimits
 from .arm2 import N_MCG, N_PARAMS, Arm2Params, mcg
 
 # packed layout: arm2 packed (N_PARAMS) | b1 b2 | fc1 fc2 | v_s
@@ -182,6 +183,13 @@ class HipKneeRobot:
     n_dyn = N_DYN
     n_model_params = N_PACKED
     sensor_limits_default = (50.0, 200.0)
+    #: the leg's range of motion (hip −20…120°, knee 0…140°; Roaas & Andersson 1982, Soucie et al. 2011)
+    #: widened by about 30° each way, and 4π rad/s (720 °/s, several times the knee's peak in gait):
+    #: far past what the strapped leg can do. The reproductions stay within hip −0.24…0.92 rad,
+    #: knee 0.04…1.24 rad and 1.6 rad/s; the paper-literal pointwise μ reaches hip 3.6 rad, 15 rad/s.
+    workspace_limits = WorkspaceLimits((-math.pi / 3, -math.pi / 6), (5 * math.pi / 6, 5 * math.pi / 6),
+                                       (4 * math.pi, 4 * math.pi),
+                                       source="leg range of motion + ~30°; 720 °/s")
 
     def __init__(self, leg: LegParams | None = LegParams(), *, robot_thigh: Segment | None = None,
                  robot_shank: Segment | None = None, friction: FrictionParams | None = None, g: float = 9.81):

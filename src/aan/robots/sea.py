@@ -56,6 +56,7 @@ import numba as nb
 import numpy as np
 
 from .._validate import choice, nonnegative, positive
+from ..sim.safety import WorkspaceLimits
 from .arm2 import N_MCG, N_PARAMS, Arm2, Arm2Params, mcg
 
 #: Han 2023 Table I links; no inertias or centres of mass are given, so the links are
@@ -180,6 +181,11 @@ class SEAArm2:
     state_names = ("q1", "q2", "qd1", "qd2", "th1", "th2", "thd1", "thd2")
     n_dyn = N_MCG
     n_model_params = N_PARAMS
+    #: a human upper limb braced to the arm: one turn either way and 4π rad/s (720 °/s, several times the
+    #: fastest reaching) are far past any stop or speed of it; the reproductions stay within
+    #: q₁ ∈ [2.0, 2.6], q₂ ∈ [−1.8, −1.7] rad and 0.5 rad/s
+    workspace_limits = WorkspaceLimits((-2 * math.pi,) * 2, (2 * math.pi,) * 2, (4 * math.pi,) * 2,
+                                       source="assumption: a braced human arm; 1 turn, 720 °/s")
 
     def __init__(self, links: Arm2Params | None = None, sea: SEAParams | None = None):
         self.links = links if links is not None else HAN_LINKS

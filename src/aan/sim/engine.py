@@ -16,10 +16,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validate import ConfigError, choice, positive
+from ..provenance import provenance
 from .components import Controller, Patient, Reference, TrialSummary
-from .kernel import STATUS_DIVERGED, build_trial_kernel
+from .kernel import build_trial_kernel
 from .result import SimulationResult
 from .safety import COUNTER_NAMES, N_COUNTERS, SafetyConfig
+
+
+#: Upper bound on trial_period / dt (1e8 steps is ~3 min of one robot; a larger count is a typo in dt).
+MAX_STEPS_PER_TRIAL = 100_000_000
 
 
 @dataclass(frozen=True)
@@ -66,6 +71,12 @@ class SimOptions:
             raise ConfigError(f"trials must be an integer >= 1, got {self.trials!r}")
         choice("control", self.control, ("continuous", "zoh"))
         n = self.trial_period / self.dt
+        if not n >= 1.0 - 1e-9:
+            raise ConfigError(f"trial_period ({self.trial_period}) must be at least one step dt ({self.dt}): "
+                              "a trial needs >= 1 step")
+        if n > MAX_STEPS_PER_TRIAL:
+            raise ConfigError(f"trial_period / dt = {n:.3g} steps per trial; at most {MAX_STEPS_PER_TRIAL:.0e} "
+                              f"are allowed (dt = {self.dt} s is too small)")
         if abs(n - round(n)) > 1e-9 * max(1.0, n):
             raise ConfigError(f"trial_period ({self.trial_period}) must be an integer multiple of dt ({self.dt})")
         if self.control_period is not None:
@@ -201,6 +212,7 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
                                   nxp), B)
     nu = controller.nu
     ps = _rows(safety.packed(nu)[None, :], 1)
+    pw = np.ascontiguousarray(safety.workspace_packed(robot), dtype=float)
 
     n_model = robot.n_model_params
     pm = _batched("controller model params", controller.model_packed(), n_model)
@@ -233,7 +245,7 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
     adapter = controller.adapter(B)
     history: list[TrialSummary] = []
     records: list[dict[str, np.ndarray]] = []
-    counters_all, status_all, traces, trace_trials = [], [], [], []
+    counters_all, status_all, steps_all, traces, trace_trials = [], [], [], [], []
     x_start = arrays["x0"].copy()
     z = controller.initial_z(x_start, None)
     n_rec = N // options.record_every + 1 if options.record_every else 0
@@ -254,7 +266,8 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
         n_samples = np.zeros(B, dtype=np.int64)
         x_end = np.zeros_like(xz)
         prev_step = 1 if prev.shape[1] > 1 else 0
-        run_trial(xz, arrays["robot"], pm, shared, arrays["patient"], arrays["reference"], pc, ps, prev, prev_step,
+        run_trial(xz, arrays["robot"], pm, shared, arrays["patient"], arrays["reference"], pc, ps, pw, prev,
+                  prev_step,
                   cur,
                   i, options.dt, N, options.control_every,
                   options.record_every if keep else 0, rec, sums, sumsq, final, counters, status,
@@ -268,7 +281,12 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
         records.append({k: np.broadcast_to(np.asarray(v, float), (B,)).copy() for k, v in rec_vals.items()})
         counters_all.append(counters)
         status_all.append(status)
+        steps_all.append(n_samples)
         if keep:
+            # a robot's trial that stopped early has no samples after the stop: NaN, never zeros
+            # (a zero trace would plot as perfect tracking)
+            for b in np.flatnonzero(status):
+                rec[b, -(-int(n_samples[b]) // options.record_every):, :] = np.nan
             traces.append(rec)
             trace_trials.append(i)
         if npf:
@@ -287,6 +305,27 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
         records=records,
         counters=np.stack(counters_all),
         counter_names=COUNTER_NAMES,
-        diverged=np.stack(status_all) == STATUS_DIVERGED,
+        kernel_status=np.stack(status_all),
+        samples=np.stack(steps_all),
         options=options,
+        meta={"provenance": provenance(options=_options_json(options), safety=_safety_json(safety),
+                                       robot=repr(robot), batch_size=B)},
     )
+
+
+def _options_json(options: SimOptions) -> dict:
+    d = dict(options.__dict__)
+    if isinstance(d["record_trials"], tuple):
+        d["record_trials"] = list(d["record_trials"])
+    return d
+
+
+def _safety_json(safety: SafetyConfig) -> dict:
+    import math
+
+    d = {k: v for k, v in safety.__dict__.items() if k != "workspace"}
+    d = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+    ws = safety.workspace
+    d["workspace"] = ws if isinstance(ws, str) else {"position_lo": ws.position_lo, "position_hi": ws.position_hi,
+                                                      "velocity": ws.velocity, "source": ws.source}
+    return d

@@ -30,12 +30,15 @@ import math
 import numba as nb
 
 from ._stack import stack_array
-from .safety import C_SENSOR_HOLD, hold_command, limit_command, sensors_ok
+from .safety import C_SENSOR_HOLD, hold_command, inside_workspace, limit_command, sensors_ok
 
 N_SCRATCH = 64
-#: Result of a robot's trial in ``status``: 0 ok, 1 diverged (state became non-finite).
+#: Result of a robot's trial in ``status``: 0 ok, 1 diverged (state became non-finite),
+#: 2 out of workspace (finite state beyond the robot's declared workspace, see ``WorkspaceLimits``).
+#: Either stops that robot's trial at the step it happened.
 STATUS_OK = 0
 STATUS_DIVERGED = 1
+STATUS_OUT_OF_WORKSPACE = 2
 
 
 @nb.njit(cache=True, inline="always")
@@ -106,7 +109,7 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
                 rec[b, i, j] = sig[j]
 
     @nb.njit(parallel=parallel, cache=False)
-    def run_trial(x0, pp, pm, shared, ph, pref, pc, ps, prev, prev_step, cur, trial, dt, n_steps, ctrl_every,
+    def run_trial(x0, pp, pm, shared, ph, pref, pc, ps, pw, prev, prev_step, cur, trial, dt, n_steps, ctrl_every,
                   rec_every, rec, sums, sumsq, final, counters, status, n_samples, x_end):
         B = x0.shape[0]
         do_rec = rec_every > 0
@@ -216,11 +219,15 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
                     x[j] = x[j] + dt / 6.0 * (kk[j] + 2.0 * kk[nx + j] + 2.0 * kk[2 * nx + j] + kk[3 * nx + j])
                     if not math.isfinite(x[j]):
                         finite = False
+                if finite and not inside_workspace(pw, x, n_dof):
+                    # a finite state far outside the workspace: stop and report (not a result)
+                    status[b] = STATUS_OUT_OF_WORKSPACE
                 if not finite:
                     # keep the last finite state, stop this robot's trial, report it
                     for j in range(nx):
                         x[j] = x_prev[j]
                     status[b] = STATUS_DIVERGED
+                if status[b] != STATUS_OK:
                     if has_prof:
                         # the next trial reads this profile: hold its last sample to the end
                         for k2 in range(k + 1, n_steps + 1):

@@ -7,6 +7,20 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .components import TrialSummary
+from .kernel import STATUS_DIVERGED, STATUS_OK, STATUS_OUT_OF_WORKSPACE
+from .safety import C_COMMAND_HOLD, C_SENSOR_HOLD
+
+#: What a (trial, robot) of a run is, worst first. Only ``ok`` rows carry numbers.
+#:
+#: * ``diverged``: the state became non-finite; the trial stopped at the last finite state;
+#: * ``out_of_workspace``: the state left the robot's declared workspace (finite, but no real device
+#:   gets there); the trial stopped there;
+#: * ``held``: the safety stage replaced the controller's command (a sensor reading out of range or
+#:   non-finite, or a non-finite command): the controller was not in charge;
+#: * ``after_fault``: the robot failed in an earlier trial; this trial's adaptation started from it;
+#: * ``ok``: none of these.
+STATUSES = ("ok", "diverged", "out_of_workspace", "held", "after_fault")
+ST_OK, ST_DIVERGED, ST_OUT, ST_HELD, ST_AFTER = range(5)
 
 
 @dataclass
@@ -27,8 +41,16 @@ class SimulationResult:
         Per-trial values the controller's adaptation chose (e.g. ``w``), each (B,).
     counters : ndarray (trials, B, 4) of int
         Safety-stage events: sensor holds, command holds, saturations, rate limits.
-    diverged : ndarray (trials, B) of bool
-        A robot whose state became non-finite; its trial stops at the last finite state.
+    kernel_status : ndarray (trials, B) of int
+        What the compiled loop reported: 0 ok, 1 diverged, 2 out of workspace.
+    samples : ndarray (trials, B) of int
+        Grid samples each robot's trial ran (``steps_per_trial + 1`` when it ran to the end).
+    meta : dict
+        ``provenance`` (what made it: versions, options, safety; a scenario adds its id, settings
+        and seeds), and what the scenario copied in.
+
+    A robot whose status (:attr:`status`) is not ``ok`` in a trial has no result there:
+    :meth:`trial_rows` gives ``None`` for its numbers, and :attr:`valid` is false.
     """
 
     names: tuple[str, ...]
@@ -39,9 +61,64 @@ class SimulationResult:
     records: list[dict[str, np.ndarray]]
     counters: np.ndarray
     counter_names: tuple[str, ...]
-    diverged: np.ndarray
+    kernel_status: np.ndarray
+    samples: np.ndarray
     options: object
     meta: dict = field(default_factory=dict)
+
+    @property
+    def diverged(self) -> np.ndarray:
+        """(trials, B) bool: the state became non-finite in that trial."""
+        return self.kernel_status == STATUS_DIVERGED
+
+    @property
+    def status(self) -> np.ndarray:
+        """(trials, B) index into :data:`STATUSES` of every (trial, robot)."""
+        ks = self.kernel_status
+        held = (self.counters[:, :, C_SENSOR_HOLD] + self.counters[:, :, C_COMMAND_HOLD]) > 0
+        st = np.full(ks.shape, ST_OK, dtype=np.int64)
+        st[held] = ST_HELD
+        st[ks == STATUS_OUT_OF_WORKSPACE] = ST_OUT
+        st[ks == STATUS_DIVERGED] = ST_DIVERGED
+        bad = st != ST_OK
+        earlier = np.zeros_like(bad)
+        earlier[1:] = np.logical_or.accumulate(bad, axis=0)[:-1]
+        st[earlier] = ST_AFTER
+        return st
+
+    @property
+    def valid(self) -> np.ndarray:
+        """(trials, B) bool: the (trial, robot) is a result (status ``ok``)."""
+        return self.status == ST_OK
+
+    @property
+    def robot_valid(self) -> np.ndarray:
+        """(B,) bool: the robot is ``ok`` in every trial (cohort statistics keep only these)."""
+        return self.valid.all(axis=0)
+
+    def status_name(self, trial: int, robot: int = 0) -> str:
+        return STATUSES[int(self.status[trial, robot])]
+
+    def fault(self, robot: int = 0) -> dict | None:
+        """Where a robot first failed: ``{"status", "trial" (1-based), "time" [s]}``, or ``None`` if it never did."""
+        st = self.status[:, robot]
+        bad = np.flatnonzero(st != ST_OK)
+        if not bad.size:
+            return None
+        i = int(bad[0])
+        dt = self.options.dt
+        n = int(self.samples[i, robot])
+        ran_to_end = n == self.options.steps_per_trial + 1
+        return {"status": STATUSES[int(st[i])], "trial": i + 1,
+                "time": None if (ran_to_end and self.kernel_status[i, robot] == STATUS_OK) else n * dt}
+
+    def summary_counts(self) -> dict[str, int]:
+        """Robots by their worst status over the run: ``{"robots", "ok", "diverged", ...}``."""
+        st = self.status
+        first = np.array([st[:, b][st[:, b] != ST_OK][0] if (st[:, b] != ST_OK).any() else ST_OK
+                          for b in range(self.batch_size)], dtype=np.int64)
+        return {"robots": self.batch_size} | {name: int((first == k).sum()) for k, name in enumerate(STATUSES)
+                                              if name != "after_fault"}
 
     @property
     def batch_size(self) -> int:
@@ -73,33 +150,59 @@ class SimulationResult:
         return np.stack([r[key] for r in self.records])
 
     def trial_rows(self) -> list[dict]:
-        """One dict per (trial, robot): every signal's mean/rms/final, records, counters."""
+        """One dict per (trial, robot): ``status``, every signal's mean/rms/final, records, counters.
+
+        A row whose status is not ``ok`` has ``None`` for every signal statistic and record (its
+        numbers are not results); ``stopped_time`` [s] is where its trial stopped (``None`` if it ran
+        to the end). Counters are kept: they say what happened.
+        """
         rows = []
+        status = self.status
+        full = self.options.steps_per_trial + 1
         for i, s in enumerate(self.summaries):
             for b in range(self.batch_size):
-                row = {"trial": i + 1, "robot": b}
+                ok = status[i, b] == ST_OK
+                row = {"trial": i + 1, "robot": b, "status": STATUSES[int(status[i, b])]}
                 for j, n in enumerate(self.names):
-                    row[f"mean_{n}"] = float(s.mean[b, j])
-                    row[f"rms_{n}"] = float(s.rms[b, j])
-                    row[f"final_{n}"] = float(s.final[b, j])
+                    row[f"mean_{n}"] = float(s.mean[b, j]) if ok else None
+                    row[f"rms_{n}"] = float(s.rms[b, j]) if ok else None
+                    row[f"final_{n}"] = float(s.final[b, j]) if ok else None
                 for k, v in self.records[i].items():
-                    row[k] = float(v[b])
+                    row[k] = float(v[b]) if ok else None
                 for k, n in enumerate(self.counter_names):
                     row[n] = int(self.counters[i, b, k])
                 row["diverged"] = bool(self.diverged[i, b])
+                n_run = int(self.samples[i, b])
+                row["stopped_time"] = None if n_run == full else n_run * self.options.dt
                 rows.append(row)
         return rows
 
-    def trial_table(self):
-        """The per-trial table as a ``pyarrow.Table``."""
+    def trial_table(self, metadata: dict | None = None):
+        """The per-trial table as a ``pyarrow.Table``; its schema metadata ``b"aan"`` holds the
+        provenance (``meta["provenance"]`` updated with ``metadata``) as JSON."""
+        import json
+
         import pyarrow as pa
 
-        return pa.Table.from_pylist(self.trial_rows())
+        from ..provenance import PARQUET_KEY
 
-    def to_parquet(self, path) -> None:
+        table = pa.Table.from_pylist(self.trial_rows())
+        prov = dict(self.meta.get("provenance", {}))
+        prov.update({k: v for k, v in self.meta.items() if k in ("run", "label")})
+        prov.update(metadata or {})
+        return table.replace_schema_metadata({PARQUET_KEY: json.dumps(prov, allow_nan=False).encode()})
+
+    def to_parquet(self, path, metadata: dict | None = None) -> None:
+        """Write :meth:`trial_table` (with its provenance metadata) to ``path``.
+
+        Read it back with pyarrow alone::
+
+            t = pyarrow.parquet.read_table(path)
+            prov = json.loads(t.schema.metadata[b"aan"])
+        """
         import pyarrow.parquet as pq
 
-        pq.write_table(self.trial_table(), str(path))
+        pq.write_table(self.trial_table(metadata), str(path))
 
     def plot(self, *, title: str | None = None, robot: int = 0):
         """Figures in the style of Cao 2021 Figs. 4–7: s(t), q(t) per trial and mean K per trial."""

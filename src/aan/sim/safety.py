@@ -36,6 +36,59 @@ COUNTER_NAMES = ("sensor_holds", "command_holds", "saturations", "rate_limited")
 
 
 @dataclass(frozen=True)
+class WorkspaceLimits:
+    """The region of joint space a robot may occupy in a valid run (a robot declares its own).
+
+    A trial whose (finite) state leaves it is stopped and flagged ``out_of_workspace``: such a run's
+    numbers are not results. The bounds are generous on purpose (far past any joint stop a device of
+    the kind has), so that they flag runaway runs, not hard ones.
+
+    Attributes
+    ----------
+    position_lo, position_hi : tuple of float
+        Per-joint bounds on q_j [rad].
+    velocity : tuple of float
+        Per-joint bound on |q̇_j| [rad/s].
+    source : str
+        Where the numbers come from.
+    """
+
+    position_lo: tuple[float, ...]
+    position_hi: tuple[float, ...]
+    velocity: tuple[float, ...]
+    source: str = ""
+
+    def __post_init__(self):
+        lo = tuple(float(v) for v in self.position_lo)
+        hi = tuple(float(v) for v in self.position_hi)
+        vel = tuple(float(v) for v in self.velocity)
+        if not len(lo) == len(hi) == len(vel):
+            raise ConfigError(f"workspace bounds need one entry per joint, got {len(lo)}, {len(hi)}, {len(vel)}")
+        for j, (a, b, v) in enumerate(zip(lo, hi, vel)):
+            if not (math.isfinite(a) and math.isfinite(b) and a < b):
+                raise ConfigError(f"workspace position bounds of joint {j + 1} must be finite with lo < hi, "
+                                  f"got [{a}, {b}]")
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"workspace velocity bound of joint {j + 1} must be finite and > 0, got {v}")
+        object.__setattr__(self, "position_lo", lo)
+        object.__setattr__(self, "position_hi", hi)
+        object.__setattr__(self, "velocity", vel)
+
+    @property
+    def n_dof(self) -> int:
+        return len(self.position_lo)
+
+    def packed(self) -> np.ndarray:
+        """[q_lo (n), q_hi (n), |q̇|_max (n)]."""
+        return np.array(self.position_lo + self.position_hi + self.velocity)
+
+    @staticmethod
+    def unbounded(n_dof: int) -> np.ndarray:
+        """The packed form of no workspace check (infinite bounds)."""
+        return np.array([-math.inf] * n_dof + [math.inf] * n_dof + [math.inf] * n_dof)
+
+
+@dataclass(frozen=True)
 class SafetyConfig:
     """Limits enforced on every command.
 
@@ -52,6 +105,9 @@ class SafetyConfig:
         Bound on |measured interaction torque| [N m].
     hold : {"last", "zero"}
         What a hold commands: the last accepted command, or zero torque.
+    workspace : "robot", "off" or WorkspaceLimits
+        Where a trial is stopped and flagged ``out_of_workspace``: the robot's declared
+        ``workspace_limits`` (default), none, or these bounds.
     """
 
     torque_limit: tuple[float, ...] = field(default=(200.0, 200.0), metadata={"unit": "N m"})
@@ -60,6 +116,7 @@ class SafetyConfig:
     velocity_limit: float = field(default=1000.0, metadata={"unit": "rad/s"})
     torque_sensor_limit: float = field(default=1e4, metadata={"unit": "N m"})
     hold: str = "last"
+    workspace: object = "robot"
 
     def __post_init__(self):
         lim = tuple(float(v) for v in np.atleast_1d(self.torque_limit))
@@ -75,6 +132,21 @@ class SafetyConfig:
         positive("velocity_limit", self.velocity_limit)
         positive("torque_sensor_limit", self.torque_sensor_limit)
         choice("hold", self.hold, ("last", "zero"))
+        if not isinstance(self.workspace, WorkspaceLimits):
+            choice("workspace", self.workspace, ("robot", "off"))
+
+    def workspace_packed(self, robot) -> np.ndarray:
+        """The packed workspace bounds this config enforces on ``robot`` (see :class:`WorkspaceLimits`)."""
+        n = robot.n_dof
+        if self.workspace == "off":
+            return WorkspaceLimits.unbounded(n)
+        ws = self.workspace if isinstance(self.workspace, WorkspaceLimits) else getattr(robot, "workspace_limits",
+                                                                                        None)
+        if ws is None:
+            return WorkspaceLimits.unbounded(n)
+        if ws.n_dof != n:
+            raise ConfigError(f"workspace bounds have {ws.n_dof} joints, the robot {n}")
+        return ws.packed()
 
     def packed(self, nu: int) -> np.ndarray:
         """[u_max (nu), rate, q_lim, qd_lim, tau_lim, hold_zero]."""
@@ -103,6 +175,16 @@ def sensors_ok(ps, nu, x, n_dof, tau_meas):
         t = tau_meas[j]
         # written so that NaN fails every comparison
         if not (abs(q) <= qlim and abs(v) <= vlim and abs(t) <= tlim):
+            return False
+    return True
+
+
+@nb.njit(cache=True, inline="always")
+def inside_workspace(pw, x, n_dof):
+    """True when q, q̇ (first 2*n_dof entries of ``x``) lie within the packed bounds ``pw``."""
+    for j in range(n_dof):
+        q = x[j]
+        if not (pw[j] <= q <= pw[n_dof + j] and abs(x[n_dof + j]) <= pw[2 * n_dof + j]):
             return False
     return True
 
