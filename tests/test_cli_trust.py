@@ -1,0 +1,155 @@
+"""`aan run` never gives a result that misleads (issue: trustworthy runs), checked as a user runs it: in a
+subprocess, with exit codes, stdout/stderr and the files it leaves."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from aan.outputs import MANIFEST, read_manifest, verify
+
+FAST = ["--set", "trials=2", "--set", "trial_period=1"]
+
+
+def aan(*args, timeout=300, **kw):
+    return subprocess.run([sys.executable, "-m", "aan.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, **kw)
+
+
+def test_diverged_run_reports_null_and_exits_3():
+    r = aan("run", "cao2021/3.1", "--set", "q0=[1e308,1e308]", "--json", *FAST)
+    assert r.returncode == 3, r.stderr
+    d = json.loads(r.stdout)
+    assert d["ok"] is False and len(d["failures"]) == 1
+    for t in d["trials"]:
+        assert t["error_end"] is None and t["stiffness_mean"] is None and t["w"] is None
+        assert t["status"] in ("out_of_workspace", "after_fault")
+        assert t["stopped"] == {"status": "out_of_workspace", "trial": 1, "time": pytest.approx(1e-3)}
+    assert d["runs"]["cao"]["status"] == {"robots": 1, "ok": 0, "diverged": 0, "out_of_workspace": 1, "held": 0}
+    assert "OUT OF WORKSPACE in trial 1" in r.stderr
+    r2 = aan("run", "cao2021/3.1", "--set", "q0=[1e308,1e308]", "--json", "--allow-diverged", *FAST)
+    assert r2.returncode == 0
+    assert json.loads(r2.stdout)["trials"][0]["error_end"] is None
+
+
+def test_diverged_run_in_text_mode_says_so():
+    r = aan("run", "cao2021/3.1", "--set", "q0=[1e308,1e308]", *FAST)
+    assert r.returncode == 3
+    assert "OUT OF WORKSPACE" in r.stdout and "0.0000" not in r.stdout
+
+
+def test_good_run_exits_0_with_provenance(tmp_path):
+    out = tmp_path / "res"
+    r = aan("run", "cao2021/3.1", "--json", "--out", str(out), *FAST)
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d["ok"] is True and d["failures"] == []
+    assert all(t["status"] == "ok" for t in d["trials"])
+    prov = d["provenance"]
+    assert prov["scenario"] == "cao2021/3.1" and prov["scenario_version"] == 1
+    # every setting, defaults included, with the overrides applied
+    assert prov["settings"]["trials"] == 2 and prov["settings"]["gamma"] == 0.01
+    assert set(prov["packages"]) >= {"numpy", "scipy", "numba", "mujoco", "myo-sim"}
+    assert prov["aan"]["version"]
+    # the folder: complete, every file listed with its hash, the same provenance in every file
+    assert verify(out) == []
+    m = read_manifest(out)
+    assert {f["path"] for f in m["files"]} == {"cao_trials.parquet", "figure.png", "metrics.json"}
+    assert json.loads((out / "metrics.json").read_text())["provenance"] == prov
+    meta = json.loads(pq.read_table(out / "cao_trials.parquet").schema.metadata[b"aan"])
+    assert meta["scenario"] == "cao2021/3.1" and meta["settings"] == prov["settings"] and meta["run"] == "cao"
+    assert meta["options"]["trials"] == 2
+
+
+@pytest.mark.parametrize("make, what", [
+    (lambda p: p.write_text("x"), "is an existing file"),
+    (lambda p: (p.mkdir(), (p / "mine.txt").write_text("x")), "holds no earlier aan output"),
+    (lambda p: p.parent.joinpath("blocker").write_text("x"), "cannot create"),
+])
+def test_bad_out_is_rejected_before_any_work(tmp_path, make, what):
+    target = tmp_path / "out"
+    make(target)
+    if what == "cannot create":
+        target = tmp_path / "blocker" / "sub" / "out"  # below a regular file: mkdir fails, even as root
+    r = aan("run", "cao2021/3.1", "--out", str(target), *FAST)
+    assert r.returncode == 2
+    assert what in r.stderr and "Traceback" not in r.stderr
+    assert "running" not in r.stderr  # nothing ran
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_out_replaces_an_earlier_run_and_han_writes_its_own_figures(tmp_path):
+    """--out into an earlier complete folder replaces it whole; a Han run writes its own report figure
+    (before, --out always drew Cao's figure and raised KeyError: no signal 's1')."""
+    out = tmp_path / "res"
+    assert aan("run", "cao2021/3.1", "--out", str(out), *FAST).returncode == 0
+    r = aan("run", "han2023/case1", "--set", "operations=2", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert verify(out) == []
+    names = {f["path"] for f in read_manifest(out)["files"]}
+    assert "han_trials.parquet" in names and "figure.png" in names and "report.md" in names
+    assert not (out / "cao_trials.parquet").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging folder left
+
+
+def test_interrupted_run_leaves_the_earlier_output_untouched(tmp_path):
+    out = tmp_path / "res"
+    assert aan("run", "cao2021/3.1", "--out", str(out), *FAST).returncode == 0
+    before = (out / MANIFEST).read_text()
+    p = subprocess.Popen([sys.executable, "-m", "aan.cli", "run", "cao2021/3.1", "--out", str(out),
+                          "--set", "trials=100000", "--set", "trial_period=1"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        line = ""
+        while "running" not in line and time.monotonic() < deadline:
+            line = p.stderr.readline()
+        assert "running" in line
+        time.sleep(2.0)  # inside the simulation
+        p.send_signal(signal.SIGINT)
+        rc = p.wait(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert rc == 130
+    assert (out / MANIFEST).read_text() == before and verify(out) == []
+    assert not [q for q in tmp_path.iterdir() if q.name.startswith(".")]
+
+
+def _peak_rss_kib(trials: int) -> int:
+    code = ("import resource, sys\n"
+            "from aan.cli import app\n"
+            "try:\n"
+            f"    app(['run', 'cao2021/3.1', '--json', '--set', 'trials={trials}', '--set', 'trial_period=2'])\n"
+            "except SystemExit as e:\n"
+            "    assert not e.code, e.code\n"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600,
+                       env=dict(os.environ, NUMBA_NUM_THREADS="1"))
+    assert r.returncode == 0, r.stderr
+    return int(r.stderr.strip().splitlines()[-1])
+
+
+def test_memory_does_not_grow_with_trials():
+    """Peak RSS at 3000 trials stays within 20 % of 100 trials: the CLI keeps the time series of at most
+    10 trials (each 2 s trial's series is ≈ 57 KB, so keeping all 3000 would add ≈ 170 MB)."""
+    small, big = _peak_rss_kib(100), _peak_rss_kib(3000)
+    assert big <= 1.2 * small, (small, big)
+
+
+def test_record_choice_is_validated():
+    r = aan("run", "cao2021/3.1", "--record", "some", *FAST)
+    assert r.returncode == 2 and "--record" in r.stderr
+
+
+def test_readme_documents_exit_codes_and_pyarrow_reading():
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert "--allow-diverged" in text and "exit code 3" in text.lower()
+    assert "pq.read_table" in text and 'metadata[b"aan"]' in text
+    assert ".venv/bin/aan" in text
