@@ -7,6 +7,7 @@ far from its cause.
 from __future__ import annotations
 
 import math
+import reprlib
 from typing import Iterable
 
 import numpy as np
@@ -14,6 +15,46 @@ import numpy as np
 
 class ConfigError(ValueError):
     """A configuration value is out of range, of the wrong shape or non-finite."""
+
+
+class SetupError(ConfigError):
+    """The environment, not a setting, stops a run before it starts: a missing optional dependency or an
+    unwritable cache directory. A :class:`ConfigError`, so the CLI reports it in one line (exit 2) before
+    any work; the message says what to install or which variable to set."""
+
+
+class MissingExtra(SetupError, ImportError):
+    """An optional dependency (an ``aan[...]`` extra) is not installed or not importable."""
+
+
+class UnwritableDirectory(SetupError, OSError):
+    """A directory that aan must write (e.g. the muscle-geometry cache) cannot be created or written."""
+
+
+#: a raw value quoted in an error message is cut to this many characters (a 100 KB ``--set`` is not echoed)
+QUOTE_MAX = 40
+
+_repr = reprlib.Repr()
+_repr.maxlevel, _repr.maxtuple, _repr.maxlist, _repr.maxdict, _repr.maxset = 3, 4, 4, 4, 4
+_repr.maxstring, _repr.maxother, _repr.maxlong = QUOTE_MAX + 2, QUOTE_MAX, QUOTE_MAX
+
+
+def excerpt(value, limit: int = QUOTE_MAX) -> str:
+    """``repr(value)`` cut to ``limit`` characters plus '…' (safe for huge or deeply nested values)."""
+    if isinstance(value, str):
+        text = repr(value[:limit])
+        return text[:-1] + "…" + text[-1] if len(value) > limit else text
+    try:
+        text = _repr.repr(value)
+    except Exception:  # noqa: BLE001 - a value whose repr fails is still reported
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[:limit] + "…"
+
+
+def cut(text: str, limit: int = 2 * QUOTE_MAX) -> str:
+    """``text`` (e.g. an exception's message, which may hold the value) cut to ``limit`` characters plus '…'."""
+    text = str(text)
+    return text if len(text) <= limit else text[:limit] + "…"
 
 
 def finite(name: str, value: float) -> float:
@@ -98,4 +139,15 @@ def pair(name: str, value, check=positive) -> tuple:
         raise ConfigError(f"{name} must have 2 entries, got {v}")
     for i, x in enumerate(v):
         check(f"{name}[{i}]", x)
+    return v
+
+
+def count(name: str, value, lo: int = 1, hi: int | None = None) -> int:
+    """An integer (not a bool) in [lo, hi]."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ConfigError(f"{name} must be an integer, got {excerpt(value)}")
+    v = int(value)
+    if v < lo or (hi is not None and v > hi):
+        raise ConfigError(f"{name} must lie in [{lo}, {hi}], got {v}" if hi is not None
+                          else f"{name} must be >= {lo}, got {v}")
     return v

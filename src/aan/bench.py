@@ -18,6 +18,7 @@ from dataclasses import replace
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ._validate import SetupError, count
 from .controllers import CaoController, FixedFactor
 from .controllers.cao2021 import stiffness_coefficient
 from .patients import ConstantTorque
@@ -25,9 +26,17 @@ from .robots import Arm2
 from .sim import SafetyConfig, SimOptions, Workspace, simulate
 from .trajectories import Setpoint
 
+#: largest --batch: the learned-profile buffers take B x 10001 x 3 doubles twice (~0.5 MB a robot, ~5 GB here)
+MAX_BATCH = 10_000
+
 Q0 = (3.0, 2.0)
 QD0 = (1.0, 0.0)
 SAFETY = SafetyConfig(torque_limit=(1000.0, 1000.0))
+
+
+def check_batch(batch) -> int:
+    """``batch`` (robots) as an int in [1, :data:`MAX_BATCH`]; else a ConfigError naming ``batch``."""
+    return count("batch", batch, 1, MAX_BATCH)
 
 
 def _run(batch: int, trials: int, period: float, dt: float = 1e-3, workspace=None):
@@ -112,7 +121,21 @@ def xu_benchmarks(*, batch: int = 64, repeats: int = 3) -> dict:
 
 
 def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu: bool = True) -> dict:
-    """Return single- and batch-robot step rates and the speed-up over solve_ivp."""
+    """Return single- and batch-robot step rates and the speed-up over solve_ivp.
+
+    ``batch`` robots (1 to :data:`MAX_BATCH`) in the batched measurements; checked before anything compiles.
+    The Xu loop needs the muscle tables (the ``musculo`` extra or a cache file): without them it is left out
+    and ``xu_skipped`` says why, before anything compiles.
+    """
+    batch = check_batch(batch)
+    xu_skipped = None
+    if xu:
+        from .musculo import load_geometry
+
+        try:
+            load_geometry()
+        except SetupError as exc:  # no MuJoCo and no cache, or an unwritable cache directory
+            xu, xu_skipped = False, str(exc)
     _run(1, 1, 0.01)  # compile
     _run(2, 1, 0.01)
     single_steps = 4 * 10_000
@@ -137,4 +160,6 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
         out |= han_benchmarks(batch=batch, repeats=repeats)
     if xu:
         out |= xu_benchmarks(repeats=repeats)
+    elif xu_skipped is not None:
+        out["xu_skipped"] = xu_skipped
     return out

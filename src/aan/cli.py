@@ -11,12 +11,13 @@ from typing import List, Optional
 import typer
 from rich.console import Console
 from rich.table import Column, Table
+from rich.text import Text
 
-from ._validate import ConfigError
+from ._validate import ConfigError, excerpt
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Assist-as-needed control of rehabilitation robots: run and reproduce paper scenarios.")
-err = Console(stderr=True)
+err = Console(stderr=True, soft_wrap=True)  # an error is one line, however long
 out = Console()
 
 
@@ -26,18 +27,24 @@ def _scenario(scenario_id: str):
     try:
         return get(scenario_id)
     except KeyError as exc:
-        err.print(f"[red]error:[/red] {exc.args[0]}")
+        _error(exc.args[0])
         raise typer.Exit(2) from None
 
 
 def _parse_sets(sets: list[str]) -> dict[str, str]:
+    """``--set KEY=VALUE`` items as {KEY: VALUE} (values parsed later, per setting); a missing '=', an
+    empty KEY or a KEY given twice exits 2 naming it."""
     values = {}
     for item in sets:
-        if "=" not in item:
-            err.print(f"[red]error:[/red] --set expects KEY=VALUE, got {item!r}")
+        k, eq, v = item.partition("=")
+        k, v = k.strip(), v.strip()
+        if not eq or not k:
+            _error(f"--set expects KEY=VALUE, got {excerpt(item)}")
             raise typer.Exit(2)
-        k, v = item.split("=", 1)
-        values[k.strip()] = v.strip()
+        if k in values:
+            _error(f"--set {excerpt(k)} given twice ({excerpt(values[k])} and {excerpt(v)}); give each setting once")
+            raise typer.Exit(2)
+        values[k] = v
     return values
 
 
@@ -46,9 +53,9 @@ def list_cmd():
     """List the registered scenarios."""
     from .scenarios import all_scenarios
 
-    t = Table("id", "version", "title", "runs")
-    for sc in all_scenarios():
-        t.add_row(sc.id, str(sc.version), sc.title, ", ".join(r.name for r in sc.runs()))
+    t = Table(Column("id", no_wrap=True), "version", "title", "variants (aan reproduce)")
+    for sc in all_scenarios():  # builds nothing: no muscle tables, no cache, no MuJoCo
+        t.add_row(sc.id, str(sc.version), sc.title, "; ".join(sc.expected.get("variants", {})))
     out.print(t)
 
 
@@ -59,57 +66,166 @@ def show(scenario_id: str = typer.Argument(..., help="scenario id, e.g. cao2021/
     out.print(f"[bold]{sc.id}[/bold] v{sc.version}: {sc.title}\n{sc.paper} ({sc.figure})")
     t = Table(Column("setting", no_wrap=True), "default", "unit", "source", "meaning")
     for k, s in sc.settings.items():
-        t.add_row(k, json.dumps(s.default), s.unit, s.source, s.doc)
+        when = "; ".join(f"{m}={'|'.join(json.dumps(a) if isinstance(a, bool) else a for a in v)}"
+                         for m, v in s.applies.items())
+        only = f" [only with {when}]" if when and when not in s.doc else ""  # the doc may already say so
+        t.add_row(k, json.dumps(s.default), s.unit, s.source, Text(s.doc + only))
     out.print(t)
+
+
+#: exit codes of ``aan run`` (also in the README): 0 every robot ok, 2 bad input (nothing ran),
+#: 3 some robot diverged, left its workspace or was held by the safety stage (its numbers are null),
+#: unless --allow-diverged; 130 interrupted (no output folder written)
+EXIT_OK, EXIT_USAGE, EXIT_FAILED_ROBOTS, EXIT_INTERRUPTED = 0, 2, 3, 130
+#: with --record auto, a run of more trials than this keeps the time series of this many (first and
+#: last included): memory does not grow with trials
+RECORD_AUTO_MAX = 10
+
+
+def _record_trials(choice: str, n_trials: int, own):
+    """SimOptions.record_trials for a --record choice (``own``: the scenario's)."""
+    if choice == "all":
+        return "all"
+    if choice == "none":
+        return "none"
+    if choice == "ends":
+        return tuple(sorted({0, n_trials - 1}))
+    # auto: the scenario's own choice for a few trials; otherwise evenly spaced ones, first and last
+    if own != "all" or n_trials <= 2 * RECORD_AUTO_MAX:
+        return own
+    import numpy as np
+
+    return tuple(sorted({int(round(x)) for x in np.linspace(0, n_trials - 1, RECORD_AUTO_MAX)}))
+
+
+def _status_counts(results) -> dict:
+    return {name: res.summary_counts() for name, (_, res, _) in results.items()}
+
+
+def _failures(results) -> list[str]:
+    """One line per failed robot: run, robot, status, trial and time of the stop."""
+    lines = []
+    for name, (_, res, _) in results.items():
+        for b in range(res.batch_size):
+            f = res.fault(b)
+            if f is not None:
+                when = f"trial {f['trial']}" + ("" if f["time"] is None else f", t = {f['time']:.4g} s")
+                lines.append(f"{name}: robot {b}: {f['status'].upper().replace('_', ' ')} in {when}")
+    return lines
 
 
 @app.command()
 def run(scenario_id: str = typer.Argument(..., help="scenario id, e.g. cao2021/3.1"),
         set_: List[str] = typer.Option([], "--set", help="override a setting: KEY=VALUE (JSON values)"),
         as_json: bool = typer.Option(False, "--json", help="print one JSON object on stdout"),
-        out_dir: Optional[Path] = typer.Option(None, "--out", help="write tables (Parquet), figure and JSON here")):
-    """Run one scenario and print its per-trial metrics."""
+        out_dir: Optional[Path] = typer.Option(None, "--out", help="write tables (Parquet), figure, metrics.json "
+                                               "and manifest.json into this (new or earlier --out) folder"),
+        record: str = typer.Option("auto", "--record", help="which trials' time series to keep: auto (all of a "
+                                   f"few trials, else {RECORD_AUTO_MAX} spread over the run), all, ends, none"),
+        allow_diverged: bool = typer.Option(False, "--allow-diverged", help="exit 0 even when a robot diverged, "
+                                            "left its workspace or was held (its metrics are null either way)")):
+    """Run one scenario and print its per-trial metrics.
+
+    Exit codes: 0 ok; 2 bad input (nothing ran); 3 a robot diverged, left its workspace or was held by the
+    safety stage (its metrics are null / DIVERGED), unless --allow-diverged; 130 interrupted.
+    """
+    import dataclasses
+
+    from .outputs import OutputDir, check_out_dir
+
     sc = _scenario(scenario_id)
     try:
+        if record not in ("auto", "all", "ends", "none"):
+            raise ConfigError(f"--record must be one of auto, all, ends, none; got {record[:40]!r}")
+        if out_dir is not None:
+            check_out_dir(out_dir)
         settings = sc.resolve(_parse_sets(set_))
-        runs = sc.build(settings)
+        runs = sc.build_runs(settings)
+        for r in runs:
+            r.options = dataclasses.replace(
+                r.options, record_trials=_record_trials(record, r.options.trials, r.options.record_trials))
     except ConfigError as exc:
-        err.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(2) from None
+        _error(exc)
+        raise typer.Exit(EXIT_USAGE) from None
     results = {}
     show_progress = not as_json and sys.stderr.isatty()
-    for r in runs:
-        if show_progress:
-            from rich.progress import Progress
+    try:
+        for r in runs:
+            if show_progress:
+                from rich.progress import Progress
 
-            with Progress(console=err, transient=True) as prog:
-                task = prog.add_task(f"{sc.id} {r.name} (compiling on first use)", total=r.options.trials)
-                res = r.execute(progress=lambda i, n: prog.update(task, completed=i))
-        else:
-            if not as_json:
-                err.print(f"running {sc.id} / {r.name} ...")
-            res = r.execute()
-        results[r.name] = (r, res, sc.trial_metrics(res))
+                with Progress(console=err, transient=True) as prog:
+                    task = prog.add_task(f"{sc.id} {r.name} (compiling on first use)", total=r.options.trials)
+                    res = r.execute(progress=lambda i, n: prog.update(task, completed=i))
+            else:
+                if not as_json:
+                    err.print(f"running {sc.id} / {r.name} ...")
+                res = r.execute()
+            results[r.name] = (r, res, sc.trial_metrics(res))
+    except KeyboardInterrupt:
+        err.print(f"interrupted: nothing was written{'' if out_dir is None else f' to {out_dir}'}")
+        raise typer.Exit(EXIT_INTERRUPTED) from None
     primary = results[sc.primary][2] if sc.primary in results else next(iter(results.values()))[2]
+    status = _status_counts(results)
+    failed = _failures(results)
+    from .provenance import provenance
+
     payload = {"scenario": sc.id, "version": sc.version, "settings": settings, "trials": primary,
-               "runs": {name: {"label": r.label, "trials": m} for name, (r, _, m) in results.items()}}
+               "runs": {name: {"label": r.label, "status": status[name], "trials": m}
+                        for name, (r, _, m) in results.items()},
+               "ok": not failed, "failures": failed,
+               "provenance": provenance(sc, settings)}
     extra = sc.run_summary(results) if sc.run_summary is not None else {}
     clash = sorted(set(extra) & set(payload))
     if clash:  # a scenario bug, not a user error
         raise RuntimeError(f"{sc.id}: run_summary may not replace the keys {clash}")
     payload |= extra
     if out_dir is not None:
-        from .report.figures import plot_runs
-
-        out_dir.mkdir(parents=True, exist_ok=True)
-        for name, (_, res, _) in results.items():
-            res.to_parquet(out_dir / f"{name}_trials.parquet")
-        fig = plot_runs([res for _, res, _ in results.values()], title=sc.id)
-        fig.savefig(out_dir / "figure.png", dpi=110)
-        (out_dir / "metrics.json").write_text(json.dumps(payload, indent=1, allow_nan=False))
+        with OutputDir(out_dir, provenance=payload["provenance"], kind="run") as d:
+            for name, (r, res, _) in results.items():
+                res.to_parquet(d / f"{name}_trials.parquet")
+            _write_figures(sc, results, d)
+            (d / "metrics.json").write_text(json.dumps(payload, indent=1, allow_nan=False) + "\n")
     if as_json:
         sys.stdout.write(json.dumps(payload, allow_nan=False) + "\n")
+    else:
+        _print_text(sc, results, extra)
+        if out_dir is not None:
+            err.print(f"wrote {out_dir}/")
+    if failed:
+        for line in failed[:20]:
+            err.print(f"[red]{line}[/red]")
+        if len(failed) > 20:
+            err.print(f"[red]... and {len(failed) - 20} more[/red]")
+        err.print(f"[red]{len(failed)} robot(s) failed: their metrics are null (not results)[/red]"
+                  + ("" if allow_diverged else f"; exit code {EXIT_FAILED_ROBOTS} (--allow-diverged to exit 0)"))
+        if not allow_diverged:
+            raise typer.Exit(EXIT_FAILED_ROBOTS)
+
+
+def _error(exc) -> None:
+    """A one-line error on stderr, without rich markup in the user's text."""
+    err.print("[red]error:[/red] ", end="")
+    err.print(str(exc), markup=False, highlight=False)
+
+
+def _write_figures(sc, results, folder: Path) -> None:
+    """The scenario's own report figures when it has a report hook, else the Cao-style figure."""
+    items = list(results.values())
+    if sc.report is not None:
+        expected = sc.expected.get("values", {}).get("default", {})
+        lines = sc.report("default", items, expected, folder, folder)
+        (folder / "report.md").write_text(f"# {sc.id}\n\n" + "\n".join(lines) + "\n")
         return
+    if all("s1" in res.names for _, res, _ in items):
+        from .report.figures import close, plot_runs
+
+        fig = plot_runs([res for _, res, _ in items], title=sc.id)
+        fig.savefig(folder / "figure.png", dpi=110)
+        close(fig)
+
+
+def _print_text(sc, results, extra) -> None:
     for name, (r, res, metrics) in results.items():
         if metrics and "error_end" not in metrics[0]:
             out.print(_generic_table(metrics, f"{sc.id} — {r.label}"))
@@ -117,20 +233,29 @@ def run(scenario_id: str = typer.Argument(..., help="scenario id, e.g. cao2021/3
             t = Table("trial", "s(T) [rad]", "mean s [rad]", "mean K [N m/rad]", "mean τ_i [N m]", "w",
                       title=f"{sc.id} — {r.label}")
             for m in metrics:
+                if m.get("status", "ok") != "ok":
+                    t.add_row(str(m["trial"]), _status_cell(m), "–", "–", "–", "–")
+                    continue
                 K = m.get("stiffness_mean")
                 t.add_row(str(m["trial"]), _v(m["error_end"]), _v(m["error_mean"]),
                           "–" if K is None else "[" + "; ".join(_v(row, 3)[1:-1] for row in K) + "]",
                           _v(m["interaction_mean"]), "–" if m["w"] is None else f"{m['w']:.4f}")
             out.print(t)
         events = res.counters.sum(axis=(0, 1))
-        if events.any() or res.diverged.any():
-            err.print(f"[yellow]safety stage:[/yellow] {dict(zip(res.counter_names, events.tolist()))}; "
-                      f"diverged trials: {int(res.diverged.sum())}")
+        if events.any():
+            err.print(f"[yellow]safety stage:[/yellow] {dict(zip(res.counter_names, events.tolist()))}")
     for key, rows in extra.items():
         if isinstance(rows, list) and rows and all(isinstance(row, dict) for row in rows):
             out.print(_generic_table(rows, f"{sc.id} — {key}"))
-    if out_dir is not None:
-        err.print(f"wrote {out_dir}/")
+
+
+def _status_cell(m: dict) -> str:
+    """DIVERGED (or the other failure) with where the robot stopped."""
+    st = m["stopped"] or {}
+    if m["status"] == "after_fault":
+        return f"– (after {st.get('status', 'fault').upper()} in trial {st.get('trial')})"
+    when = "" if st.get("time") is None else f" at t = {st['time']:.4g} s"
+    return f"{m['status'].upper().replace('_', ' ')}{when}"
 
 
 def _v(v, nd=4):
@@ -138,6 +263,8 @@ def _v(v, nd=4):
 
 
 def _cell(v) -> str:
+    if v is None:
+        return "–"
     if isinstance(v, bool) or isinstance(v, (int, str)):
         return str(v)
     if isinstance(v, float):
@@ -149,36 +276,102 @@ def _cell(v) -> str:
 
 def _generic_table(rows: list[dict], title: str) -> Table:
     """One column per key of the rows (the metrics of a scenario without a table of its own); columns that are
-    zero or false throughout (event counters, flags) are left out: --json has them all."""
-    keys = [k for k in rows[0] if any(not (isinstance(r.get(k), (bool, int)) and not r.get(k)) for r in rows)]
+    zero or false throughout (event counters, flags) are left out: --json has them all. A failed row shows
+    its status (DIVERGED, ...) and where it stopped instead of numbers; ``status`` shows only if one failed."""
+    failed = any(r.get("status", "ok") != "ok" for r in rows)
+    keys = [k for k in rows[0] if k != "stopped" and (k != "status" or failed)
+            and any(not (isinstance(r.get(k), (bool, int)) and not r.get(k)) for r in rows)]
     t = Table(*(Column(k.replace("_", " "), overflow="fold") for k in keys), title=title)
     for row in rows:
-        t.add_row(*(_cell(row.get(k, "–")) for k in keys))
+        bad = row.get("status", "ok") != "ok"
+        t.add_row(*(_status_cell(row) if (bad and k == "status") else _cell(row.get(k, "–")) for k in keys))
     return t
 
 
 @app.command()
-def reproduce(out_dir: Path = typer.Option(Path("results"), "--out", help="output folder"),
+def reproduce(out_dir: Path = typer.Option(Path("results"), "--out", help="output folder (new, or an earlier "
+                                           "aan output: replaced only when the new run is complete)"),
               scenario: List[str] = typer.Option([], "--scenario", help="only these scenario ids")):
-    """Run every scenario: figures, per-trial tables and report.md (ours vs the paper)."""
-    from .report.reproduce import reproduce as _reproduce
+    """Run every scenario: figures, per-trial tables and report.md (ours vs the paper).
 
-    t0 = time.perf_counter()
-    err.print(f"reproducing into {out_dir}/ (the first run of each kernel combination compiles, ~10 s)")
+    Exit codes: 0 done; 2 bad input (nothing ran); 130 interrupted (the --out folder left as it was).
+    """
+    from .outputs import check_out_dir
+    from .report.reproduce import Progress, reproduce as _reproduce, select
+
     try:
-        path = _reproduce(out_dir, scenario_ids=scenario or None)
-    except KeyError as exc:
-        err.print(f"[red]error:[/red] {exc.args[0]}")
-        raise typer.Exit(2) from None
-    err.print(f"wrote {path} in {time.perf_counter() - t0:.1f} s")
+        check_out_dir(out_dir)
+        scenarios = select(scenario or None)
+    except ConfigError as exc:
+        _error(exc)
+        raise typer.Exit(EXIT_USAGE) from None
+    ids = [sc.id for sc in scenarios]
+    t0 = time.perf_counter()
+    err.print(f"reproducing {len(ids)} scenario(s) into {out_dir}/ (the first run of each kernel combination "
+              "compiles, ~10 s)", markup=False, highlight=False)
+
+    class Lines(Progress):
+        """Not a terminal: one line per finished scenario."""
+
+        def scenario_done(self, sc, seconds):
+            k = ids.index(sc.id) + 1
+            err.print(f"[{k}/{len(ids)}] {sc.id}: {seconds:.1f} s", markup=False, highlight=False)
+
+    try:
+        if err.is_terminal:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress as Bar, TextColumn, TimeElapsedColumn
+
+            class Live(Progress):
+                """A terminal: a bar over the scenarios and one over the current run's trials."""
+
+                def __init__(self, bar):
+                    self.bar = bar
+                    self.all = bar.add_task("scenarios", total=len(ids))
+                    self.cur = bar.add_task("", total=1, visible=False)
+
+                def scenario_started(self, sc, index, total):
+                    self.bar.update(self.all, description=f"scenario {sc.id}")
+
+                def run_started(self, sc, variant, run):
+                    self.bar.reset(self.cur, total=run.options.trials, visible=True,
+                                   description=f"  {variant} / {run.name} (trials)")
+
+                def trial_done(self, done, total):
+                    self.bar.update(self.cur, completed=done, total=total)
+
+                def step(self, sc, text):
+                    self.bar.update(self.cur, description=f"  {text}")
+
+                def scenario_done(self, sc, seconds):
+                    self.bar.advance(self.all)
+                    self.bar.console.print(f"{sc.id}: {seconds:.1f} s", markup=False, highlight=False)
+
+            with Bar(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                     console=err, transient=True) as bar:
+                path = _reproduce(out_dir, scenario_ids=ids, progress=Live(bar))
+        else:
+            path = _reproduce(out_dir, scenario_ids=ids, progress=Lines())
+    except ConfigError as exc:
+        _error(exc)
+        raise typer.Exit(EXIT_USAGE) from None
+    except KeyboardInterrupt:
+        err.print(f"interrupted: {out_dir} was left as it was (nothing of this run was kept)",
+                  markup=False, highlight=False)
+        raise typer.Exit(EXIT_INTERRUPTED) from None
+    err.print(f"wrote {path} in {time.perf_counter() - t0:.1f} s", markup=False, highlight=False)
 
 
 @app.command()
 def bench(as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
-          batch: int = typer.Option(1000, help="batch size for the batched measurement")):
+          batch: int = typer.Option(1000, help="batch size for the batched measurement (1 to 10000 robots)")):
     """Measure steps/s of the compiled loop against solve_ivp in this process."""
-    from .bench import run_benchmarks
+    from .bench import check_batch, run_benchmarks
 
+    try:
+        check_batch(batch)
+    except ConfigError as exc:
+        _error(f"--{exc}")
+        raise typer.Exit(2) from None
     if not as_json:
         err.print("benchmarking (compiles first; takes ~30 s) ...")
     res = run_benchmarks(batch=batch)

@@ -83,10 +83,10 @@ def test_bad_combinations_fail_when_the_runs_are_built():
 
 def test_cli_style_strings_are_parsed():
     v = scenarios.get("cao2021/3.1").resolve({"q0": "[1, 2]", "observer": "true", "trials": "3",
-                                             "interaction_factor": "0.25", "stiffness_initial": "2",
+                                             "tau_star": "0.25", "stiffness_initial": "2",
                                              "factor": "torque"})
     assert v["q0"] == [1.0, 2.0] and v["observer"] is True and v["trials"] == 3
-    assert v["interaction_factor"] == 0.25 and v["factor"] == "torque"
+    assert v["tau_star"] == 0.25 and v["factor"] == "torque"
     assert v["stiffness_initial"] == [[2.0, 0.0], [0.0, 2.0]]
 
 

@@ -53,7 +53,10 @@ The table is built with MuJoCo once and saved as ``.npz`` in ``$AAN_CACHE_DIR``
 (default ``~/.cache/aan``) under a name keyed by the mujoco and myo-sim versions,
 the muscle list and the grid, so later processes do not import MuJoCo at all. A
 corrupt or mismatching file is rebuilt. Without mujoco/myo-sim and without a cache
-an :class:`ImportError` tells to install ``aan[musculo]``.
+:class:`~aan._validate.MissingExtra` (an ImportError and a ConfigError) gives the pip
+command for ``aan[musculo]``; a cache directory that cannot be written is
+:class:`~aan._validate.UnwritableDirectory` naming it and ``AAN_CACHE_DIR``. Both are
+raised before the (~3 s) tabulation starts, and the CLI reports them in one line.
 """
 
 from __future__ import annotations
@@ -71,7 +74,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from .._validate import ConfigError, finite, positive
+from .._validate import ConfigError, MissingExtra, UnwritableDirectory, cut, finite, positive
 
 __all__ = [
     "MUSCLES",
@@ -82,6 +85,7 @@ __all__ = [
     "load_geometry",
     "geometry_eval",
     "cache_dir",
+    "writable_cache_dir",
     "GEOM_HEADER",
 ]
 
@@ -107,8 +111,8 @@ MODEL_NAME = "myolegs"
 _FORMAT = 1
 #: Length of the header of the packed geometry array (see :meth:`MuscleGeometry.packed`).
 GEOM_HEADER = 16
-_INSTALL_HINT = ("install aan[musculo] (pip install -e '.[musculo]') to build the MyoLeg "
-                 "muscle geometry table")
+_INSTALL_HINT = ("the Xu 2023 scenarios need the musculo extra to build the MyoLeg muscle geometry table: "
+                 "pip install 'aan[musculo]' (from a checkout: .venv/bin/pip install -e '.[musculo]')")
 
 
 # ---------------------------------------------------------------------------
@@ -177,8 +181,8 @@ def _import_mujoco():
     try:
         import mujoco  # noqa: PLC0415
         import myo_sim  # noqa: PLC0415
-    except ImportError as exc:  # pragma: no cover - exercised through monkeypatch
-        raise ImportError(f"mujoco and myo-sim are not importable: {_INSTALL_HINT}") from exc
+    except ImportError as exc:  # pragma: no cover - exercised through monkeypatch and a subprocess
+        raise MissingExtra(f"mujoco and myo-sim are not importable ({cut(exc, 60)}); {_INSTALL_HINT}") from None
     return mujoco, myo_sim
 
 
@@ -314,6 +318,23 @@ def cache_dir() -> str:
     return os.environ.get("AAN_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "aan")
 
 
+def writable_cache_dir() -> str:
+    """:func:`cache_dir`, created if needed and checked by writing a probe file; else
+    :class:`~aan._validate.UnwritableDirectory` naming the directory and how to choose another."""
+    d = cache_dir()
+    try:
+        os.makedirs(d, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=d, suffix=".probe")
+        os.close(fd)
+        os.remove(probe)
+    except OSError as exc:
+        where = "AAN_CACHE_DIR" if os.environ.get("AAN_CACHE_DIR") else "the default, ~/.cache/aan"
+        raise UnwritableDirectory(
+            f"cannot write the muscle-geometry cache directory {d} ({where}): {exc.strerror or exc}; set "
+            "AAN_CACHE_DIR to a writable directory, e.g. AAN_CACHE_DIR=/tmp/aan-cache") from None
+    return d
+
+
 def _spec_hash(grid: GridSpec, muscles) -> str:
     key = {"format": _FORMAT, "model": MODEL_NAME, "muscles": list(muscles), "grid": grid.key()}
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
@@ -342,6 +363,7 @@ def _tabulate(grid: GridSpec, muscles):
 
 
 def _save(path, tab, info, grid, muscles, versions, timing):
+    """Write the cache file atomically (a temporary file renamed into place)."""
     os.makedirs(os.path.dirname(path), exist_ok=True)
     meta = {"format": _FORMAT, "model": MODEL_NAME, "muscles": list(muscles), "grid": grid.key(),
             "versions": list(versions), "timing": timing}
@@ -557,8 +579,10 @@ def load_geometry(grid: GridSpec | None = None, *, muscles=MUSCLES, rebuild: boo
 
     Raises
     ------
-    ImportError
-        mujoco/myo-sim are not installed and no cache file exists.
+    MissingExtra
+        (an ImportError) mujoco/myo-sim are not installed and no cache file exists.
+    UnwritableDirectory
+        (an OSError) no cache file exists and the cache directory cannot be written.
     """
     grid = GridSpec() if grid is None else grid
     if not isinstance(grid, GridSpec):
@@ -571,8 +595,15 @@ def load_geometry(grid: GridSpec | None = None, *, muscles=MUSCLES, rebuild: boo
         path = _cache_path(grid, muscles, versions)
         hit = None if rebuild else _load(path, grid, muscles)
         if hit is None:
+            # fail before the ~3 s tabulation: MuJoCo must import and the table must be savable
+            _import_mujoco()
+            writable_cache_dir()
             tab, info, timing = _tabulate(grid, muscles)
-            _save(path, tab, info, grid, muscles, versions, timing)
+            try:
+                _save(path, tab, info, grid, muscles, versions, timing)
+            except OSError as exc:  # e.g. the disk filled up meanwhile: the table is still good for this process
+                warnings.warn(f"could not save the muscle-geometry cache {path} ({exc}); it is rebuilt in the "
+                              "next process (set AAN_CACHE_DIR to a writable directory)", stacklevel=2)
             meta = {"versions": list(versions), "timing": timing, "cache": path, "built": True}
         else:
             tab, info, meta = hit
@@ -585,5 +616,5 @@ def load_geometry(grid: GridSpec | None = None, *, muscles=MUSCLES, rebuild: boo
         if hit is not None:
             tab, info, meta = hit
             return MuscleGeometry(grid, muscles, tab, info, dict(meta, cache=path, built=False))
-    _import_mujoco()  # raises the ImportError with the install hint
-    raise ImportError(f"mujoco/myo-sim metadata not found: {_INSTALL_HINT}")  # pragma: no cover
+    _import_mujoco()  # raises MissingExtra (an ImportError) with the install hint
+    raise MissingExtra(f"mujoco/myo-sim metadata not found: {_INSTALL_HINT}")  # pragma: no cover

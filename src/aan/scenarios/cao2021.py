@@ -15,21 +15,29 @@ PAPER = "Cao, Cheng, Yang & Dong 2021, Sci. China Tech. Sci. 64:836-846"
 S = Setting
 
 
-def _common(**overrides) -> dict[str, Setting]:
+def _common(runs: str = "single", **overrides) -> dict[str, Setting]:
+    """The Cao 2021 settings with other ``overrides`` defaults.
+
+    ``runs`` is what the scenario builds, for the settings' ``applies``: ``single`` (one eq. (3) run, the
+    observer per ``observer``), ``observer_pair`` (§3.3: with and without the observer, so the observer_*
+    settings always apply) or ``mann`` (§3.4: with the mAAN run, which uses ``r_star`` whatever ``factor``).
+    """
+    observer_applies = {} if runs == "observer_pair" else {"observer": (True,)}
     base = {
         "factor": S("fixed", "-", "Cao 2021 §3.1 (fixed) / §3.2 (torque) / §3.4 (error)",
                     "interaction factor law: fixed w, sigmoid of mean torque, or sigmoid of motion error",
                     kind="str", choices=("fixed", "torque", "error")),
         "interaction_factor": S(0.4, "-", "Cao 2021 §3.1", "fixed interaction factor w (factor=fixed)",
-                                lo=0.0, hi=1.0, open_interval=True),
+                                lo=0.0, hi=1.0, open_interval=True, applies={"factor": ("fixed",)}),
         "w_first": S(0.5, "-", "not given in the paper", "w of the first trial for factor=torque|error",
-                     lo=0.0, hi=1.0, open_interval=True),
-        "tau_star": S(4.0, "N m", "not given in the paper (§3.2)", "desired interaction torque τ* (factor=torque)"),
+                     lo=0.0, hi=1.0, open_interval=True, applies={"factor": ("torque", "error")}),
+        "tau_star": S(4.0, "N m", "not given in the paper (§3.2)", "desired interaction torque τ* (factor=torque)",
+                     applies={"factor": ("torque",)}),
         "r_star": S(0.8, "rad", "Cao 2021 §3.4", "allowable motion error r* (factor=error, and mAAN)", lo=0.0,
-                    open_interval=True),
+                    open_interval=True, applies={} if runs == "mann" else {"factor": ("error",)}),
         "error_signal": S("s_norm_mean", "-", "Cao 2021 §3.4; q1_end reproduces the published numbers",
-                          "signal r̄ of the error-driven factor", kind="str",
-                          choices=("s_norm_mean", "e_norm_mean", "q1_end")),
+                          "signal r̄ of the error-driven factor (factor=error)", kind="str",
+                          choices=("s_norm_mean", "e_norm_mean", "q1_end"), applies={"factor": ("error",)}),
         "gamma": S(0.01, "-", "Cao 2021 §3", "forgetting factor γ of eq. (5)", lo=0.0, open_interval=True),
         "stiffness_initial": S([[1.0, 0.0], [0.0, 1.0]], "N m/rad", "Cao 2021 §3.4 / Lemma 1 (text: 0)",
                                "K₀, the profile used as K(t−T) in trial 1 (scalar c means c·I)", kind="mat2"),
@@ -37,27 +45,31 @@ def _common(**overrides) -> dict[str, Setting]:
                       kind="str", choices=("current", "previous")),
         "torque_profile": S("constant", "-", "Cao 2021 §3.1/§3.2", "constant τ_i or the §3.2 piecewise profile",
                             kind="str", choices=("constant", "piecewise")),
-        "interaction_torque": S([10.0, 0.0], "N m", "Cao 2021 §3.1", "constant interaction torque τ_i",
-                                kind="vec2"),
+        "interaction_torque": S([10.0, 0.0], "N m", "Cao 2021 §3.1",
+                                "constant interaction torque τ_i (torque_profile=constant)", kind="vec2",
+                                applies={"torque_profile": ("constant",)}),
         "torque_factor_offset": S(1.0, "-", "Cao 2021 §3.2 (printed: ⌊t/T⌋+1)",
-                                  "offset in the §3.2 profile's factor ⌊t/T⌋ + offset"),
+                                  "offset in the §3.2 profile's factor ⌊t/T⌋ + offset (torque_profile=piecewise)",
+                                  applies={"torque_profile": ("piecewise",)}),
         "observer": S(False, "-", "Cao 2021 §2.3, eq. (25)", "compensate with the momentum observer",
                       kind="bool"),
-        "observer_A": S(0.0, "1/s", "not given; random-walk torque model", "A of eq. (19), times I"),
+        "observer_A": S(0.0, "1/s", "not given; random-walk torque model", "A of eq. (19), times I",
+                        applies=observer_applies),
         "observer_Q": S(100.0, "(N m)^2/s", "not given; ω = 10 rad/s", "Q_τ of eq. (19), times I", lo=0.0,
-                        open_interval=True),
+                        open_interval=True, applies=observer_applies),
         "observer_R": S(0.01, "(N m s)^2 s", "not given; ω = 10 rad/s", "R_e of eq. (20), times I", lo=0.0,
-                        open_interval=True),
+                        open_interval=True, applies=observer_applies),
         "trials": S(4, "-", "Cao 2021 §3", "number of trials (iterations)", kind="int", lo=1, hi=100000),
-        "trial_period": S(10.0, "s", "Cao 2021 §3.2", "trial period T", lo=0.0, open_interval=True),
-        "dt": S(1e-3, "s", "ode4 step (not stated; 1 ms)", "RK4 integration step", lo=0.0, hi=1.0,
-                open_interval=True),
+        "trial_period": S(10.0, "s", "Cao 2021 §3.2", "trial period T (1 to 1e8 steps dt)", lo=0.0,
+                          open_interval=True, steps_of="dt"),
+        "dt": S(1e-3, "s", "ode4 step (not stated; 1 ms)", "RK4 integration step, 1 µs to 1 s", lo=1e-6, hi=1.0),
         "control": S("continuous", "-", "Simulink ode4 reproduces the paper", "control evaluation: every RK4 "
                      "stage (continuous) or held per step (zoh)", kind="str", choices=("continuous", "zoh")),
         "q0": S([3.0, 2.0], "rad", "Cao 2021 §3", "initial joint positions q(0)", kind="vec2"),
         "qd0": S([1.0, 0.0], "rad/s", "Cao 2021 §3", "initial joint velocities q̇(0)", kind="vec2"),
         "q_desired": S([1.0, 0.0], "rad", "Cao 2021 §3", "set-point q_d", kind="vec2"),
-        "torque_limit": S(1000.0, "N m", "not in the paper; chosen never to bind (peak |τ_c| ≈ 380 N m)",
+        "torque_limit": S(1000.0, "N m", "not in the paper; does not bind in the paper's 4 trials (§3.1 peak "
+                          "|τ_c| ≈ 380 N m in trial 4); binds from trial 12 with more trials (§3.1, w = 0.4)",
                           "safety-stage saturation per joint", lo=0.0, open_interval=True),
         "record_every": S(10, "steps", "-", "keep every n-th sample of the time series", kind="int", lo=0),
         "mann_error_signal": S("e_norm_mean", "-", "Cao 2021 §3.4: 'mean value of the motion errors'",
@@ -157,12 +169,12 @@ register(Scenario(
 ))
 register(Scenario(
     id="cao2021/3.3", version=1, title="Effectiveness of the force estimation", paper=PAPER,
-    settings=_common(observer=True), build=_build_33, primary="observer", figure="Fig. 6",
+    settings=_common("observer_pair", observer=True), build=_build_33, primary="observer", figure="Fig. 6",
     expected={"variants": {"default": {}}, "values": {"default": E33}},
 ))
 register(Scenario(
     id="cao2021/3.4", version=1, title="Comparison with the minimal AAN controller", paper=PAPER,
-    settings=_common(factor="error", w_first=0.4), build=_build_34, primary="cao", figure="Fig. 7",
+    settings=_common("mann", factor="error", w_first=0.4), build=_build_34, primary="cao", figure="Fig. 7",
     expected={"variants": {"law as written": {},
                            "published computation (q1 at trial end)": {"error_signal": "q1_end"}},
               "values": {"law as written": E34, "published computation (q1 at trial end)": E34}},

@@ -22,8 +22,8 @@ def _settings(**overrides):
     base = {
         "operations": S(32, "-", "Han 2023 Case I", "number of operations (round trips A→B→A)", kind="int",
                         lo=1, hi=10000),
-        "level": S("passive", "-", "Han 2023 Case I", "participation level of the virtual human", kind="str",
-                   choices=("passive", "positive", "active")),
+        "level": S("passive", "-", "Han 2023 Case I", "participation level of the virtual human (schedule empty)",
+                   kind="str", choices=("passive", "positive", "active"), applies={"schedule": ("",)}),
         "hand_mass": S(2.0, "kg", "not given; r_i < −1 (Fig. 6) needs a heavy limb", "limb mass at the handle",
                        lo=0.0),
         "K_h": S([10.0, 6.0], "N m/rad", "not given (independent simulation)", "limb joint stiffness", kind="vec2"),
@@ -36,15 +36,15 @@ def _settings(**overrides):
         "pulse_first": S(1.0, "s", "not given (Case II)", "time in the operation of the first pulse", lo=0.0),
         "pulse_spacing": S(2.0, "s", "not given (Case II)", "time between pulses", lo=0.0),
         "pulse_count": S(2, "-", "not given (Case II)", "pulses per operation", kind="int", lo=0),
-        "k_fast": S(K_FAST_DEFAULT, "N m s/rad", "eq. (9); paper 0.2 is unstable here", "SEA fast-loop gain",
-                    lo=0.0),
+        "k_fast": S(K_FAST_DEFAULT, "N m s/rad", "eq. (9); paper 0.2 is unstable here",
+                    "SEA fast-loop gain (inner_loop=velocity)", lo=0.0, applies={"inner_loop": ("velocity",)}),
         "inner_loop": S("velocity", "-", "velocity: eq. (9); torque: Albu-Schäffer et al. 2007",
                         "SEA inner loop: eq. (9) on θ̇ − q̇, or PD on the spring torque", kind="str",
                         choices=INNER_LOOPS),
         "k_t": S(K_T_DEFAULT, "-", "a documented choice (robots/sea.py)", "torque loop: gain K_t on τ_d − τ_s",
-                 lo=0.0),
+                 lo=0.0, applies={"inner_loop": ("torque",)}),
         "d_t": S(None, "N m s/rad", "null: damping ratio 0.7", "torque loop: damping D_t on θ̇ − q̇",
-                 kind="opt_float", lo=0.0),
+                 kind="opt_float", lo=0.0, applies={"inner_loop": ("torque",)}),
         "lam": S(10.0, "1/s", "Han 2023 §IV", "λ of ε = ė + λe", lo=0.0, open_interval=True),
         "L0": S([2.0, 2.0], "N m s/rad", "Han 2023 §IV", "initial robust gain", kind="vec2"),
         "Q_K": S([50.0, 50.0], "-", "Han 2023 §IV", "learning rate of K", kind="vec2"),
@@ -60,13 +60,14 @@ def _settings(**overrides):
                     lo=0.0),
         "vertical": S("abs", "-", "eq. (27); see controllers/han2023.py", "mean of |F⊥| or signed F⊥",
                       kind="str", choices=("abs", "signed")),
-        "period": S(4.0, "s", "not given (independent simulation)", "round-trip duration", lo=0.0,
-                    open_interval=True),
+        "period": S(4.0, "s", "not given (independent simulation)", "round-trip duration (1 to 1e8 steps dt)",
+                    lo=0.0, open_interval=True, steps_of="dt"),
         "blend": S(0.3, "s", "not given (independent simulation)", "cosine velocity blend", lo=0.0,
                    open_interval=True),
         "start": S([-0.10, 0.42], "m", "not given (independent simulation)", "target A", kind="vec2"),
         "target": S([0.10, 0.42], "m", "not given (independent simulation)", "target B", kind="vec2"),
-        "dt": S(1e-3, "s", "Han 2023: 1 ms control", "RK4 step", lo=0.0, hi=0.01, open_interval=True),
+        "dt": S(1e-3, "s", "Han 2023: 1 ms control", "RK4 step, in (1 µs, 10 ms)", lo=1e-6, hi=0.01,
+                open_interval=True),
         "torque_limit": S(10.21, "N m", "Han 2023 §II nominal torque", "safety-stage limit on u_r", lo=0.0,
                           open_interval=True),
         "record_every": S(20, "steps", "-", "keep every n-th sample of the time series", kind="int", lo=0),
@@ -129,49 +130,95 @@ def _build(v):
     return [run]
 
 
+def _per_op(m, key, j=None, scale=1.0):
+    """One value per operation (NaN for a failed operation), for plotting."""
+    out = []
+    for r in m:
+        v = r.get(key)
+        v = v if j is None or v is None else v[j]
+        out.append(np.nan if v is None else float(v) * scale)
+    return np.array(out)
+
+
+def _cell(m, fmt, key, j=None, pick=None):
+    """A table cell from per-operation rows: ``pick`` (a reducer over the rows, default the only row) of
+    ``key``; a failed operation's status instead of a number."""
+    bad = next((r for r in m if r.get("status", "ok") != "ok" or r.get(key) is None), None)
+    if bad is not None:
+        return str(bad.get("status") or "failed").upper().replace("_", " ") + f" (operation {bad['trial']})"
+    vals = [r[key] if j is None else r[key][j] for r in m]
+    return format((pick or (lambda v: v[0]))(vals), fmt)
+
+
+def _scenario_id(res):
+    """The id of the scenario that made ``res`` (from its provenance), or ``None``."""
+    return res.meta.get("scenario") or (res.meta.get("provenance") or {}).get("scenario")
+
+
+def case_figure(m, bounds, title):
+    """Figure of one Han case: (a) Cartesian error, (b) robust gain L, (c) forgetting factor γ, (d) the
+    interaction evaluation, per operation; dotted lines are the derived bounds."""
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
+
+    ops = np.arange(1, len(m) + 1)
+    fig, axs = plt.subplots(2, 2, figsize=(12, 7.5), constrained_layout=True, sharex=True)
+    ax = axs.ravel()
+    ax[0].plot(ops, _per_op(m, "cartesian_error_mean", scale=1e3), "o-", label="mean distance, eq. (52)")
+    ax[0].plot(ops, _per_op(m, "cartesian_rms", scale=1e3), "s--", label="true RMS")
+    ax[0].set(title="(a) Cartesian error per operation", ylabel="Cartesian error ‖p − p_d‖ [mm]")
+    ax[0].legend()
+    ax[1].plot(ops, _per_op(m, "L", 0), "o-", color="C0", label="L₁ (joint 1)")
+    ax[1].plot(ops, _per_op(m, "L", 1), "^:", color="C2", label="L₂ (joint 2)")
+    ax[1].axhline(bounds["L_bounds"][1], color="C0", ls=":", lw=0.8, label="derived upper bound")
+    ax[1].set(title="(b) robust gain L_i", ylabel="robust gain L_i [N m s/rad]")
+    ax[1].legend()
+    ax[2].plot(ops, _per_op(m, "gamma"), "s-", color="C1", label="γ_i")
+    ax[2].axhline(bounds["gamma_bounds"][0], color="C1", ls=":", lw=0.8, label="derived lower bound")
+    ax[2].set(title="(c) forgetting factor γ_i", xlabel="operation", ylabel="forgetting factor γ_i [-]")
+    ax[2].legend()
+    ax[3].plot(ops, _per_op(m, "r_tangential"), "o-", label="r_i (tangential)")
+    ax[3].plot(ops, _per_op(m, "r_vertical"), "s-", label="r_i^vertical")
+    ax[3].set(title="(d) interaction evaluation, eqs. (26)–(27)", xlabel="operation",
+              ylabel="evaluation factor r_i [N]")
+    ax[3].legend()
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.xaxis.set_major_locator(MaxNLocator(integer=True))
+    fig.suptitle(title)
+    return fig
+
+
 def _report(vlabel, results, expected, vdir, out):
     import matplotlib.pyplot as plt
 
     (run, res, m), = results
     bounds = run.info["bounds"]
     first, last = m[:4], m[-4:]
-    e_first = np.mean([r["cartesian_error_mean"] for r in first]) * 1e3
-    e_last = np.mean([r["cartesian_error_mean"] for r in last]) * 1e3
-    ops = np.arange(1, len(m) + 1)
-    fig, ax = plt.subplots(1, 3, figsize=(14, 4), constrained_layout=True)
-    ax[0].plot(ops, [r["cartesian_error_mean"] * 1e3 for r in m], "o-", label="mean distance, eq. (52)")
-    ax[0].plot(ops, [r["cartesian_rms"] * 1e3 for r in m], "s--", label="true RMS")
-    ax[0].set(title="(a) Cartesian error per operation", xlabel="operation", ylabel="[mm]")
-    ax[0].legend()
-    ax[1].plot(ops, [r["L"][0] for r in m], "o-", label="L_i")
-    ax[1].plot(ops, [r["gamma"] for r in m], "s-", label="γ_i")
-    ax[1].axhline(bounds["L_bounds"][1], color="C0", ls=":", lw=0.8)
-    ax[1].axhline(bounds["gamma_bounds"][0], color="C1", ls=":", lw=0.8)
-    ax[1].set(title="(b) adaptation (dotted: derived bounds)", xlabel="operation")
-    ax[1].legend()
-    ax[2].plot(ops, [r["r_tangential"] for r in m], "o-", label="r_i (tangential)")
-    ax[2].plot(ops, [r["r_vertical"] for r in m], "s-", label="r_i^vertical")
-    ax[2].set(title="(c) interaction evaluation", xlabel="operation", ylabel="[N]")
-    ax[2].legend()
-    for a in ax:
-        a.grid(alpha=0.3)
-    fig.suptitle(f"{run.label} — {vlabel}")
+    sid = _scenario_id(res)
+    fig = case_figure(m, bounds, " — ".join(x for x in (sid, run.label, vlabel) if x))
     path = vdir / "figure.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
     b = bounds  # short name for the f-strings below
     paper = expected.get("han", {})
+    mean = np.mean
     lines = [f"![han2023 {vlabel}]({path.relative_to(out).as_posix()})", "",
              "| | ours | paper |", "|---|---|---|",
-             f"| mean Cartesian error, first 4 operations [mm] | {e_first:.2f} | {paper.get('first4', '–')} |",
-             f"| mean Cartesian error, last 4 operations [mm] | {e_last:.2f} | {paper.get('last4', '–')} |",
-             f"| L₁: first → min → last | {m[0]['L'][0]:.2f} → {min(r['L'][0] for r in m):.2f} → "
-             f"{m[-1]['L'][0]:.2f} | {paper.get('L', '–')} |",
-             f"| γ: first → last | {m[0]['gamma']:.2f} → {m[-1]['gamma']:.2f} | {paper.get('gamma', '–')} |",
+             f"| mean Cartesian error, first 4 operations [mm] | "
+             f"{_cell(first, '.2f', 'cartesian_error_mean', pick=lambda v: mean(v) * 1e3)} | "
+             f"{paper.get('first4', '–')} |",
+             f"| mean Cartesian error, last 4 operations [mm] | "
+             f"{_cell(last, '.2f', 'cartesian_error_mean', pick=lambda v: mean(v) * 1e3)} | "
+             f"{paper.get('last4', '–')} |",
+             f"| L₁: first → min → last | {_cell(m[:1], '.2f', 'L', 0)} → {_cell(m, '.2f', 'L', 0, min)} → "
+             f"{_cell(m[-1:], '.2f', 'L', 0)} | {paper.get('L', '–')} |",
+             f"| γ: first → last | {_cell(m[:1], '.2f', 'gamma')} → {_cell(m[-1:], '.2f', 'gamma')} | "
+             f"{paper.get('gamma', '–')} |",
              f"| energy per operation, eq. (53): first 4 / last 4 [N² m² s] | "
-             f"{np.mean([r['energy'] for r in first]):.2f} / {np.mean([r['energy'] for r in last]):.2f} | "
+             f"{_cell(first, '.2f', 'energy', pick=mean)} / {_cell(last, '.2f', 'energy', pick=mean)} | "
              f"{paper.get('energy', '–')} |",
-             f"| clamps (L, γ) | {m[-1]['clamps_L']}, {m[-1]['clamps_gamma']} | – |",
+             f"| clamps (L, γ) | {_cell(m[-1:], 'd', 'clamps_L')}, {_cell(m[-1:], 'd', 'clamps_gamma')} | – |",
              f"| safety events / diverged operations | {int(res.counters.sum())} / {int(res.diverged.sum())} | – |",
              "",
              f"Derived bounds (linearized loop at mid-path, margin {b['margin']} 1/s): effective gain ≤ "
@@ -275,6 +322,15 @@ def subject_statistics(result) -> list[dict]:
 
     rows = []
     for b in range(result.batch_size):
+        fault = result.fault(b)
+        if fault is not None:
+            # a subject whose run failed has no statistics: it is excluded and says why
+            rows.append({"subject": b + 1, **{f"{q}_{k}": None for q in ("error", "effort")
+                                               for k in ("first4", "last4", "p_anova", "p_tukey")},
+                         "status": fault["status"], "stopped": fault,
+                         "diverged": bool(result.diverged[:, b].any()),
+                         "holds": int(result.counters[:, b, :2].sum())})
+            continue
         m = han_trial_metrics(result, robot=b)
         e = np.array([r["cartesian_error_mean"] for r in m])
         E = np.array([r["energy"] for r in m])
@@ -286,6 +342,7 @@ def subject_statistics(result) -> list[dict]:
             same = np.allclose(first, last, rtol=0, atol=1e-15) or (np.ptp(first) == 0 and np.ptp(last) == 0)
             row[f"{name}_p_anova"] = 1.0 if same else float(stats.f_oneway(first, last).pvalue)
             row[f"{name}_p_tukey"] = 1.0 if same else float(stats.tukey_hsd(first, last).pvalue[0, 1])
+        row["status"] = "ok"
         row["diverged"] = bool(result.diverged[:, b].any())
         row["holds"] = int(result.counters[:, b, :2].sum())
         rows.append(row)
@@ -295,7 +352,28 @@ def subject_statistics(result) -> list[dict]:
 def _subjects_summary(results) -> dict:
     """``aan run han2023/subjects --json``: per-subject statistics beside the trials of subject 1."""
     (_, res, _), = results.values()
-    return {"subjects": subject_statistics(res)}
+    rows = subject_statistics(res)
+    return {"subjects": rows, "subjects_excluded": sum(r["status"] != "ok" for r in rows)}
+
+
+def subjects_figure(per_subject, title):
+    """(a) Cartesian error and (b) robot effort per operation, one line per subject (NaN where it failed)."""
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
+
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.4), constrained_layout=True)
+    for b, m in enumerate(per_subject):
+        ops = np.arange(1, len(m) + 1)
+        ax[0].plot(ops, _per_op(m, "cartesian_error_mean", scale=1e3), label=f"S{b + 1}")
+        ax[1].plot(ops, _per_op(m, "energy"), label=f"S{b + 1}")
+    ax[0].set(title="(a) Cartesian error, eq. (52)", xlabel="operation", ylabel="Cartesian error ‖p − p_d‖ [mm]")
+    ax[1].set(title="(b) robot effort, eq. (53)", xlabel="operation", ylabel="robot effort J_i [N² m² s]")
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7, ncol=2)
+        a.xaxis.set_major_locator(MaxNLocator(integer=True))
+    fig.suptitle(title)
+    return fig
 
 
 def _report_subjects(vlabel, results, expected, vdir, out):
@@ -304,17 +382,9 @@ def _report_subjects(vlabel, results, expected, vdir, out):
     (run, res, _), = results
     bounds = run.info["bounds"]
     stats_rows = subject_statistics(res)
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4), constrained_layout=True)
-    for b in range(res.batch_size):
-        m = han_trial_metrics(res, robot=b)
-        ops = np.arange(1, len(m) + 1)
-        ax[0].plot(ops, [r["cartesian_error_mean"] * 1e3 for r in m], label=f"S{b + 1}")
-        ax[1].plot(ops, [r["energy"] for r in m], label=f"S{b + 1}")
-    ax[0].set(title="(a) Cartesian error, eq. (52)", xlabel="operation", ylabel="[mm]")
-    ax[1].set(title="(b) robot effort, eq. (53)", xlabel="operation", ylabel="[N² m² s]")
-    for a in ax:
-        a.grid(alpha=0.3)
-        a.legend(fontsize=7, ncol=2)
+    fig = subjects_figure([han_trial_metrics(res, robot=b) for b in range(res.batch_size)],
+                          f"{_scenario_id(res) or 'han2023/subjects'}: {res.batch_size} braced subjects, "
+                          "Cartesian error and robot effort per operation")
     path = vdir / "figure.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -322,6 +392,11 @@ def _report_subjects(vlabel, results, expected, vdir, out):
              "| subject | error first 4 → last 4 [mm] | p (ANOVA / Tukey) | effort first 4 → last 4 | p (ANOVA / Tukey) "
              "| holds | diverged |", "|---|---|---|---|---|---|---|"]
     for r in stats_rows:
+        if r.get("status", "ok") != "ok" or r.get("error_first4") is None:
+            st = str(r.get("status") or "failed").upper().replace("_", " ")
+            lines.append(f"| {r['subject']} | {st} | – | {st} | – | {r.get('holds', '–')} | "
+                         f"{r.get('diverged', '–')} |")
+            continue
         lines.append(f"| {r['subject']} | {r['error_first4'] * 1e3:.2f} → {r['error_last4'] * 1e3:.2f} | "
                      f"{r['error_p_anova']:.3g} / {r['error_p_tukey']:.3g} | {r['effort_first4']:.2f} → "
                      f"{r['effort_last4']:.2f} | {r['effort_p_anova']:.3g} / {r['effort_p_tukey']:.3g} | "

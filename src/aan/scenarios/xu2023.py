@@ -20,11 +20,12 @@ The virtual subject (all choices documented in ``docs/reproduction.md``):
 from __future__ import annotations
 
 import functools
+import json
 from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .._validate import ConfigError
+from .._validate import ConfigError, excerpt
 from ..controllers.admittance import AdmittanceController, AdmittanceGains
 from ..controllers.xu2023 import XuController, XuGains
 from ..robots.hipknee import HipKneeRobot, LegParams
@@ -268,11 +269,53 @@ def _session(spec, v, emg_seed):
                            emg_seed=emg_seed, mains=v["mains"], noise=v["emg_noise"], passive=v["passive"])
 
 
+#: the deformation settings apply with deformation on, the gain-adaptation ones with adapt on
+_DEFORMING, _ADAPTING = {"deformation": (True,)}, {"adapt": (True,)}
+#: at most this many tasks (trials) per session: each task is `cycles` gait cycles of muscle tables and EMG
+MAX_TASKS = 100
+
+
+def _participation_list(key: str, value) -> list[float]:
+    """The participation setting as a list of fractions [-]: a JSON list (a string) of at most
+    :data:`MAX_TASKS` numbers in [0, 1.5]; an empty string or list gives []. Errors name ``key``."""
+    p = value
+    if isinstance(value, str):
+        if not value.strip():
+            return []
+        try:
+            p = json.loads(value)
+        except RecursionError:
+            raise ConfigError(f"{key}: {excerpt(value)} is nested too deeply") from None
+        except ValueError:
+            raise ConfigError(f"{key} must be a JSON list of numbers, e.g. [0.3, 0.5]; cannot parse "
+                              f"{excerpt(value)}") from None
+    if (not isinstance(p, (list, tuple))
+            or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in p)):
+        raise ConfigError(f"{key} must be a list of numbers in [0, 1.5], e.g. [0.3, 0.5]; got {excerpt(value)}")
+    if len(p) > MAX_TASKS:
+        raise ConfigError(f"{key} has {len(p)} tasks; at most {MAX_TASKS}")
+    try:
+        p = [float(x) for x in p]
+    except OverflowError:
+        raise ConfigError(f"{key} values must lie in [0, 1.5], got {excerpt(value)}") from None
+    bad = [x for x in p if not 0.0 <= x <= 1.5]
+    if bad:
+        raise ConfigError(f"{key} values must lie in [0, 1.5], got {excerpt(bad)}")
+    return p
+
+
+def _check_participation(key: str, value):
+    """Setting.check of the participation settings: the string stays as given, once it parses."""
+    _participation_list(key, value)
+    return value
+
+
 def _settings(**overrides):
     base = {
         "participation": S("[0.5, 0.5, 0.5]", "-", "not given; subject's spec by default",
-                           "voluntary torque per task as a fraction of the leg's need (empty list: subject's)",
-                           kind="str"),
+                           "voluntary torque per task as a fraction of the leg's need, a JSON list of at most "
+                           f"{MAX_TASKS} numbers in [0, 1.5] (empty list: subject's)", kind="str",
+                           check=_check_participation),
         "cycles": S(2, "-", "not given", "gait cycles per task", kind="int", lo=1, hi=6),
         "period": S(5.0, "s", "not given (slow rehabilitation gait)", "gait cycle period", lo=1.0, hi=20.0),
         "dt": S(1e-3, "s", "choice", "integration step", lo=1e-5, hi=1e-2),
@@ -288,15 +331,17 @@ def _settings(**overrides):
         "deformation": S(True, "-", "Xu 2023 §3", "trajectory deformation on", kind="bool"),
         "adapt": S(True, "-", "Xu 2023 eq. (21)", "feedback-gain modification on", kind="bool"),
         "compliance_gain": S(3.0, "rad/(N m)", "not given; chosen so 10 N m deforms a gait window by ~0.2 rad",
-                             "explicit factor of eq. (10)", lo=0.0),
-        "mu_mode": S("window", "-", "see controllers/xu2023.py", "assistance level μ reading", kind="str",
-                     choices=("window", "pointwise", "one")),
-        "norm": S("2", "-", "‖G‖ unstated", "matrix norm in eq. (11)", kind="str", choices=("2", "fro", "max")),
-        "tau_exp": S(0.1, "-", "dimensionless reading (see docs)", "τ^exp of eq. (22)", lo=0.0, open_interval=True),
+                             "explicit factor of eq. (10) (deformation=true)", lo=0.0, applies=_DEFORMING),
+        "mu_mode": S("window", "-", "see controllers/xu2023.py", "assistance level μ reading (deformation=true)",
+                     kind="str", choices=("window", "pointwise", "one"), applies=_DEFORMING),
+        "norm": S("2", "-", "‖G‖ unstated", "matrix norm in eq. (11) (deformation=true)", kind="str",
+                  choices=("2", "fro", "max"), applies=_DEFORMING),
+        "tau_exp": S(0.1, "-", "dimensionless reading (see docs)", "τ^exp of eq. (22) (adapt=true)", lo=0.0,
+                     open_interval=True, applies=_ADAPTING),
         "omega_nom": S(0.3, "-", "not given; chosen (by trying 0.5 first) so that e* holds, as §4 asks",
-                       "ω_nom of eq. (22)", lo=0.0),
+                       "ω_nom of eq. (22) (adapt=true)", lo=0.0, applies=_ADAPTING),
         "KD_min": S(5.0, "N m s/rad", "not given; a floor that keeps e* with the EMG-estimate error",
-                    "lower bound of K_D", lo=0.0, open_interval=True),
+                    "lower bound of K_D (adapt=true)", lo=0.0, open_interval=True, applies=_ADAPTING),
         "e_star": S(0.1, "rad", "not given", "maximum allowable mean tracking error e*", lo=0.0,
                     open_interval=True),
         "mains": S(0.1, "mV", "choice", "50 Hz pickup amplitude", lo=0.0),
@@ -313,15 +358,8 @@ def _settings(**overrides):
 
 
 def _participation(v, spec):
-    p = v["participation"]
-    if isinstance(p, str):
-        import json
-
-        p = json.loads(p) if p.strip() else []
-    p = [float(x) for x in p] or [spec.participation] * 3
-    if any(not 0.0 <= x <= 1.5 for x in p):
-        raise ConfigError(f"participation values must lie in [0, 1.5], got {p}")
-    return p
+    """The tasks' participation [-]: the setting's list, or the subject's own for three tasks."""
+    return _participation_list("participation", v["participation"]) or [spec.participation] * 3
 
 
 def _build_subject(k):
@@ -391,22 +429,27 @@ PAPER_TABLE1 = {"proposed": {"dsj": [7.66e8, 3.1e8], "epud": [13.24, 13.58], "rm
 
 def table1_summary(results) -> dict:
     """Means over subjects, repetitions and tasks, per method and joint (Table 1's shape)."""
-    acc = {}
-    for name, (_, _, metrics) in results.items():
+    acc, excluded = {}, {}
+    for name, (_, res, metrics) in results.items():
         method = name.split("-")[0]
         d = acc.setdefault(method, {"dsj": [], "epud": [], "rmse": [], "normalized_emg": []})
+        excluded.setdefault(method, 0)
+        if not res.robot_valid.all():
+            excluded[method] += 1  # a failed run (diverged, out of workspace, held) is no sample
+            continue
         for m in metrics:
             for k in d:
                 if m.get(k) is not None:
                     d[k].append(m[k])
     return {"methods": {meth: {k: np.mean(np.asarray(v, float), axis=0).tolist() for k, v in d.items() if v}
-                        for meth, d in acc.items()}}
+                        for meth, d in acc.items()},
+            "runs_excluded": excluded}
 
 
 register(Scenario(
     id="xu2023/table1", version=1, title="Table 1: proposed vs admittance, 3 subjects × 3 repetitions",
     paper=PAPER, settings=_settings(participation=S("[]", "-", "each subject's own", "participation per task (JSON list)",
-                                                    kind="str"),
+                                                    kind="str", check=_check_participation),
                                     repetitions=S(3, "-", "Xu 2023 §5 (each trial 3 times)", "repetitions",
                                                   kind="int", lo=1, hi=10)),
     build=_build_table1, primary="proposed-subject1-1",
@@ -418,7 +461,7 @@ for _k in range(3):
     register(Scenario(
         id=f"xu2023/subject{_k + 1}", version=1, title=f"Figs. 4–6: {SUBJECTS[_k].name}, proposed controller",
         paper=PAPER, settings=_settings(participation=S("[]", "-", "the subject's own", "participation per task (JSON list)",
-                                                        kind="str")),
+                                                        kind="str", check=_check_participation)),
         build=_build_subject(_k), primary="proposed", metrics=xu_trial_metrics, report=lambda *a: _report(*a),
         # subject 1 also shows the paper-literal pointwise μ = τ_h/τ̂_h (the windowed reading is the default)
         expected={"variants": {"default": {}, **({"pointwise μ (as printed)": {"mu_mode": "pointwise"}}
@@ -428,7 +471,8 @@ register(Scenario(
     id="xu2023/gain-adaptation", version=1, title="Fig. 7: K_D follows a rise and fall of voluntary effort",
     paper=PAPER, settings=_settings(participation=S("[0.3, 0.45, 0.6, 0.45, 0.3]", "-",
                                                     "not given; a rise and fall (Fig. 7)",
-                                                    "participation per task", kind="str")),
+                                                    "participation per task", kind="str",
+                                                    check=_check_participation)),
     build=_build_gain, primary="proposed", metrics=xu_trial_metrics, report=lambda *a: _report(*a),
     expected={"variants": {"default": {}}},
 ))
@@ -529,6 +573,21 @@ TABLE1_EXPLANATION = (
     "virtual subjects' muscles are 1-2 % active on average (peaks 5-12 %) on this slow, unloaded gait, so these "
     "are small numbers; the paper does not say what its values are normalised to.")
 
+#: stated once per report (aan.report.notes.SHARED_NOTES); each section gives its subject's A, α and error
+CALIBRATION_NOTE = (
+    "Eq. (6) is fitted on one calibration walk per subject (the leg alone, three gait cycles). Where A ends on "
+    "its bound: the calibration walk needs a few per cent of maximal activation on "
+    "average, where the EMG amplitude is one to a few times the sensor noise, and eq. (6) cannot identify the "
+    "curvature of eq. (1) there (with the clean envelopes of the unit tests it recovers A and α). α then "
+    "compensates mostly for the wrong curvature (a steeper a(u) needs a smaller scale), besides the subject's "
+    "±15 % force scatter, so it is far from the true value. Where A is inside its bounds, the subject's maximum "
+    "forces still differ from the model's by up to ±15 % each, which the single α absorbs only in part.")
+
+
+def _scenario_id(res):
+    """The id of the scenario that made ``res`` (from its provenance), or ``None``."""
+    return res.meta.get("scenario") or (res.meta.get("provenance") or {}).get("scenario")
+
 
 def _fig_subject(res, session, title, path, desired_label="desired q_d (deformed)"):
     import matplotlib
@@ -578,6 +637,13 @@ def _task_table(metrics, e_star):
     lines = ["| task | RMSE [rad] | mean abs error [rad] | ≤ e* | DSJ | EPUD [N m] | mean abs τ_h [N m] | K_D | u_(i−1) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for m in metrics:
+        if m.get("status", "ok") != "ok" or m.get("error_mean") is None:
+            st = str(m.get("status") or "failed").upper().replace("_", " ")
+            f = m.get("stopped") or {}
+            if f.get("trial") == m["trial"] and f.get("time") is not None:
+                st += f" at t = {f['time']:.2f} s"
+            lines.append(f"| {m['trial']} | {st} |" + " – |" * 7)
+            continue
         ok = all(x <= e_star for x in m["error_mean"])
         lines.append(f"| {m['trial']} | {_f(m['rmse'])} | {_f(m['error_mean'])} | {'yes' if ok else 'NO'} | "
                      f"{_f(m['dsj'])} | {_f(m['epud'])} | {_f(m['interaction_mean'])} | "
@@ -607,7 +673,10 @@ def _report(vlabel, results, expected, vdir, out):
                 lines.append("| " + " | ".join(row) + " |")
         lines.append("")
         for k, better in (("dsj", "lower"), ("epud", "lower"), ("rmse", "lower")):
-            p, a = summ["proposed"][k], summ["admittance"][k]
+            p, a = summ.get("proposed", {}).get(k), summ.get("admittance", {}).get(k)
+            if p is None or a is None:
+                lines.append(f"- {k.upper()}: no comparison (every task of a method failed).")
+                continue
             verdict = ["proposed" if p[j] < a[j] else "admittance" for j in range(2)]
             lines.append(f"- {k.upper()} ({better} is better): hip → {verdict[0]}, knee → {verdict[1]}.")
         scales = [m[k] for name, (_, _, ms) in by_name.items() if name.startswith("admittance")
@@ -630,59 +699,86 @@ def _report(vlabel, results, expected, vdir, out):
     else:
         run, res, metrics = results[0]
         p = vdir / "figure.png"
-        _fig_subject(res, session, f"{run.label}", p)
+        _fig_subject(res, session, " ".join(x for x in (_scenario_id(res), run.label, f"({vlabel})") if x), p)
         lines += [f"![{run.name}]({p.relative_to(out).as_posix()})", "", _task_table(metrics, e_star), ""]
-        phi = np.array([[np.max(np.abs(res.signal(f"phi{j}", i))) for j in (1, 2)] for i in res.trace_trials])
-        k = int(np.argmax(phi.max(axis=1)))
+        phi = np.array([[np.nanmax(np.abs(res.signal(f"phi{j}", i))) for j in (1, 2)] for i in res.trace_trials])
+        k = int(np.nanargmax(phi.max(axis=1)))
+        failed = [m for m in metrics if m.get("status", "ok") != "ok"]
+        stop = (f" (up to where task {failed[0]['trial']} stopped: "
+                f"{str(failed[0]['status']).replace('_', ' ')})" if failed and
+                failed[0]["trial"] == res.trace_trials[k] + 1 else "")
         lines += [f"Largest deformation |Φ| (μ reading `{run.controller.gains.mu_mode}`): hip {phi[k, 0]:.3f} rad, "
-                  f"knee {phi[k, 1]:.3f} rad, in task {res.trace_trials[k] + 1}.", ""]
+                  f"knee {phi[k, 1]:.3f} rad, in task {res.trace_trials[k] + 1}{stop}.", ""]
         if run.controller.gains.mu_mode == "pointwise":
+            which = ("the tasks marked NO above" if not failed else
+                     f"here task {failed[0]['trial']}'s deformation takes the leg out of the robot's workspace "
+                     "and the run stops" if failed[0]["status"] == "out_of_workspace" else
+                     f"here task {failed[0]['trial']} fails: {str(failed[0]['status']).replace('_', ' ')}")
             lines += ["As printed, μ = τ_h/τ̂_h is taken at the instant a window is latched; it is unbounded where "
-                      "τ̂_h crosses zero, so a window can be deformed far more than the push warrants (the tasks "
-                      "marked NO above). This is why the windowed μ is the default.", ""]
+                      "τ̂_h crosses zero, so a window can be deformed far more than the push warrants "
+                      f"({which}). This is why the windowed μ is the default.", ""]
         if any(m.get("KD1") is not None for m in metrics):
-            lines += [_fig_gain(metrics, vdir, out), ""]
+            lines += [_fig_gain(metrics, vdir, out, scenario=_scenario_id(res), e_star=e_star), ""]
     lines += [f"EMG calibration of {session.spec.name} (eq. (6)): A = {cal['A']:.2f} (true {cal['A_true']}), "
-              f"α = {cal['alpha']:.2f} (true {cal['alpha_true']}), relative torque error {cal['rel_error']:.1%}."
-              + (" A ends on its bound: the calibration walk needs a few per cent of maximal activation on "
-                 "average, where the EMG amplitude is one to a few times the sensor noise, and eq. (6) cannot "
-                 "identify the curvature of eq. (1) there (with the clean envelopes of the unit tests it recovers "
-                 "A and α). α then compensates mostly for the wrong curvature (a steeper a(u) needs a smaller "
-                 "scale), besides the subject's ±15 % force scatter, so it is far from the true value."
-                 if cal.get("at_bound") else
-                 " The subject's maximum forces differ from the model's by up to ±15 % each, which the single "
-                 "α absorbs only in part."), ""]
+              f"α = {cal['alpha']:.2f} (true {cal['alpha_true']}), relative torque error {cal['rel_error']:.1%}"
+              + ("; A ends on its bound" if cal.get("at_bound") else "")
+              + " (see the [EMG-calibration note](#xu2023-emg-calibration)).", ""]
     events = sum(int(res.counters.sum()) for _, res, _ in results)
     div = sum(int(res.diverged.sum()) for _, res, _ in results)
-    lines += [f"Safety stage events: {events}; diverged tasks: {div}.", ""]
-    if first_run.name.startswith("proposed-subject1") or "table1" in expected:
-        lines += [ASSUMPTIONS, ""]
+    failed = sum(int((~res.valid).sum()) for _, res, _ in results) if hasattr(results[0][1], "valid") else div
+    lines += [f"Safety stage events: {events}; diverged tasks: {div}"
+              + (f"; failed tasks (no numbers): {failed}" if failed else "") + ".", ""]
+    if vlabel == "default" and (first_run.name.startswith("proposed-subject1") or "table1" in expected):
+        lines += ["Readings of the printed paper and assumptions: [Xu 2023 readings and assumptions]"
+                  "(#xu2023-assumptions).", ""]
     return lines
 
 
-def _fig_gain(metrics, vdir, out):
+def _series(metrics, key, j=None):
+    """One value per task (NaN for a failed task), for plotting."""
+    out = []
+    for m in metrics:
+        v = m.get(key)
+        v = v if j is None or v is None else v[j]
+        out.append(np.nan if v is None else float(v))
+    return out
+
+
+def gain_figure(metrics, scenario: str | None = None, e_star: float = 0.1):
+    """Fig. 7 analogue: mean |τ_h|, K_D and mean |q − q_d| per task (integer task ticks)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     k = [m["trial"] for m in metrics]
     fig, ax = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
-    ax[0].plot(k, [m["interaction_mean"][0] for m in metrics], "o-", label="hip")
-    ax[0].plot(k, [m["interaction_mean"][1] for m in metrics], "s-", label="knee")
+    ax[0].plot(k, _series(metrics, "interaction_mean", 0), "o-", label="hip")
+    ax[0].plot(k, _series(metrics, "interaction_mean", 1), "s-", label="knee")
     ax[0].set_ylabel("mean |τ_h| [N m]")
     ax[0].legend()
-    ax[1].plot(k, [m["KD1"] for m in metrics], "o-", label="hip")
-    ax[1].plot(k, [m["KD2"] for m in metrics], "s-", label="knee")
+    ax[1].plot(k, _series(metrics, "KD1"), "o-", label="hip")
+    ax[1].plot(k, _series(metrics, "KD2"), "s-", label="knee")
     ax[1].set_ylabel("K_D [N m s/rad]")
-    ax[2].plot(k, [m["error_mean"][0] for m in metrics], "o-", label="hip")
-    ax[2].plot(k, [m["error_mean"][1] for m in metrics], "s-", label="knee")
-    ax[2].axhline(0.1, color="k", ls="--", label="e*")
+    ax[2].plot(k, _series(metrics, "error_mean", 0), "o-", label="hip")
+    ax[2].plot(k, _series(metrics, "error_mean", 1), "s-", label="knee")
+    ax[2].axhline(e_star, color="k", ls="--", label="e*")
     ax[2].set_ylabel("mean |q − q_d| [rad]")
     ax[2].set_xlabel("task")
+    ax[2].xaxis.set_major_locator(MaxNLocator(integer=True))
     ax[2].legend()
-    fig.suptitle("Fig. 7 analogue: feedback gain vs voluntary effort")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.suptitle((f"{scenario}: " if scenario else "") + "feedback gain vs voluntary effort (Fig. 7 analogue)")
     fig.tight_layout()
+    return fig
+
+
+def _fig_gain(metrics, vdir, out, scenario: str | None = None, e_star: float = 0.1):
+    import matplotlib.pyplot as plt
+
+    fig = gain_figure(metrics, scenario, e_star)
     p = vdir / "gain.png"
     fig.savefig(p, dpi=100)
     plt.close(fig)
