@@ -7,10 +7,13 @@ OUT    ?= results
 .PHONY: reproduce test test-all bench docs clean
 
 $(BIN)/python:
+	@echo ">> creating the virtual environment $(VENV) with $(PYTHON)"
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
+	@echo ">> installing aan and its dependencies (numpy, scipy, numba, mujoco, myo-sim, ...) into $(VENV);"
+	@echo "   the first time this downloads and takes a few minutes"
 	$(BIN)/python -m pip install --quiet -e '.[musculo]'
 	touch $@
 
@@ -19,7 +22,10 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	touch $@ $(VENV)/.installed
 
 reproduce: $(VENV)/.installed
+	@echo ">> running every scenario of Cao 2021, Han 2023 and Xu 2023 into $(OUT)/ (about 3-5 minutes;"
+	@echo "   numba compiles the simulation kernels on first use)"
 	$(BIN)/aan reproduce --out $(OUT)
+	@echo ">> report: $(OUT)/report.md (metrics.json, timing.json, figures and Parquet tables beside it)"
 
 test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest -q

@@ -120,8 +120,16 @@ def xu_benchmarks(*, batch: int = 64, repeats: int = 3) -> dict:
     return {"xu_single_steps_per_s": single, "xu_batch_steps_per_s": batched, "xu_batch_size": batch}
 
 
-def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu: bool = True) -> dict:
+#: what ``aan bench`` says it takes (measured: 100–140 s on a 2-core machine with a cold numba cache,
+#: Cao ~40 s, solve_ivp ~1 s, Han ~35 s, Xu ~50 s)
+ESTIMATE = "about 2 minutes on 2 cores"
+
+
+def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu: bool = True,
+                   progress=None) -> dict:
     """Return single- and batch-robot step rates and the speed-up over solve_ivp.
+
+    ``progress(stage, seconds)`` is called after each stage ("Cao", "solve_ivp", "Han", "Xu") with its wall time.
 
     ``batch`` robots (1 to :data:`MAX_BATCH`) in the batched measurements; checked before anything compiles.
     The Xu loop needs the muscle tables (the ``musculo`` extra or a cache file): without them it is left out
@@ -136,6 +144,11 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
             load_geometry()
         except SetupError as exc:  # no MuJoCo and no cache, or an unwritable cache directory
             xu, xu_skipped = False, str(exc)
+    def done(stage, t0):
+        if progress is not None:
+            progress(stage, time.perf_counter() - t0)
+
+    t0 = time.perf_counter()
     _run(1, 1, 0.01)  # compile
     _run(2, 1, 0.01)
     single_steps = 4 * 10_000
@@ -145,7 +158,10 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
     ws = Workspace()  # a cohort sweep reuses its profile buffers: measure that, warm
     _run(batch, 1, 10.0, workspace=ws)
     batched = max(batch_steps / _run(batch, 4, 10.0, workspace=ws) for _ in range(repeats))
+    done("Cao", t0)
+    t0 = time.perf_counter()
     ivp = solve_ivp_rate()
+    done("solve_ivp", t0)
     out = {
         "single_steps_per_s": single,
         "batch_steps_per_s": batched,
@@ -157,9 +173,13 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
         "speedup_batch_vs_solve_ivp": batched / ivp,
     }
     if han:
+        t0 = time.perf_counter()
         out |= han_benchmarks(batch=batch, repeats=repeats)
+        done("Han", t0)
     if xu:
+        t0 = time.perf_counter()
         out |= xu_benchmarks(repeats=repeats)
+        done("Xu", t0)
     elif xu_skipped is not None:
         out["xu_skipped"] = xu_skipped
     return out

@@ -214,7 +214,12 @@ def _write_figures(sc, results, folder: Path) -> None:
     items = list(results.values())
     if sc.report is not None:
         expected = sc.expected.get("values", {}).get("default", {})
+        from .report.notes import SHARED_NOTES
+
         lines = sc.report("default", items, expected, folder, folder)
+        for key, (prefix, title, text) in SHARED_NOTES.items():  # what the section links to
+            if sc.id.startswith(prefix):
+                lines += [f'<a id="{key}"></a>', "", f"**{title}**" if title else "", "", text.strip(), ""]
         (folder / "report.md").write_text(f"# {sc.id}\n\n" + "\n".join(lines) + "\n")
         return
     if all("s1" in res.names for _, res, _ in items):
@@ -372,9 +377,11 @@ def bench(as_json: bool = typer.Option(False, "--json", help="print one JSON obj
     except ConfigError as exc:
         _error(f"--{exc}")
         raise typer.Exit(2) from None
-    if not as_json:
-        err.print("benchmarking (compiles first; takes ~30 s) ...")
-    res = run_benchmarks(batch=batch)
+    from .bench import ESTIMATE
+
+    err.print(f"benchmarking the Cao, Han and Xu loops and solve_ivp in this process, batch {batch} "
+              f"(compiles first; takes {ESTIMATE}) ...")
+    res = run_benchmarks(batch=batch, progress=lambda stage, s: err.print(f"  {stage} done in {s:.0f} s"))
     if as_json:
         keys = ("single_steps_per_s", "batch_steps_per_s", "batch_size", "speedup_vs_solve_ivp")
         sys.stdout.write(json.dumps({k: res[k] for k in keys} | {k: v for k, v in res.items() if k not in keys})

@@ -118,6 +118,9 @@ class OutputDir:
     def __enter__(self) -> Path:
         parent = self.target.resolve().parent
         self.staging = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.partial-", dir=parent))
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(self.staging, 0o777 & ~umask)  # mkdtemp makes it 0700; the result is an ordinary folder
         return self.staging
 
     def __exit__(self, exc_type, exc, tb) -> bool:

@@ -11,12 +11,13 @@ from aan.scenarios import all_scenarios
 
 def _check(out, ids):
     text = (out / "report.md").read_text()
-    metrics = json.loads((out / "metrics.json").read_text())
+    metrics = json.loads((out / "metrics.json").read_text())["scenarios"]
     for sid in ids:
         assert f"`{sid}`" in text
         assert sid in metrics
-        for variant, runs in metrics[sid].items():
-            for run, rows in runs.items():
+        assert metrics[sid]["claims"], f"{sid}: no summary claims"
+        for variant, entry in metrics[sid]["variants"].items():
+            for run, rows in entry["runs"].items():
                 key = {"han2023": "cartesian_error_mean", "xu2023": "rmse"}.get(sid.split("/")[0], "error_end")
                 assert rows and all(key in r for r in rows)
     pngs = list(out.rglob("figure.png"))
@@ -29,7 +30,7 @@ def _check(out, ids):
 def test_reproduce_31_writes_report_that_matches_the_paper(tmp_path):
     reproduce(tmp_path, scenario_ids=["cao2021/3.1"])
     text, metrics = _check(tmp_path, ["cao2021/3.1"])
-    rows = metrics["cao2021/3.1"]["w=0.4"]["cao"]
+    rows = metrics["cao2021/3.1"]["variants"]["w=0.4"]["runs"]["cao"]
     # the report's numbers are the runs' numbers; the paper's §3.1 values within ±2e-3
     assert [r["error_end"][0] for r in rows] == pytest.approx([1.513, 1.072, 0.896, 0.798], abs=2e-3)
     assert "Closed-form check" in text and "Deviations" in text
@@ -40,8 +41,12 @@ def test_reproduce_everything(tmp_path):
     ids = [s.id for s in all_scenarios()]
     reproduce(tmp_path)
     text, metrics = _check(tmp_path, ids)
-    assert metrics["cao2021/3.4"]["published computation (q1 at trial end)"]["cao"][-1]["error_end"][0] == \
-        pytest.approx(1.131, abs=2e-3)
+    assert metrics["cao2021/3.4"]["variants"]["published computation (q1 at trial end)"]["runs"]["cao"][-1][
+        "error_end"][0] == pytest.approx(1.131, abs=2e-3)
+    # every Xu section states its calibration in one line; the explanation and the assumptions come once
+    assert text.count("Where A ends on its bound") == 1
+    assert text.count("**Readings of the printed paper.**") == 1
+    assert text.count("EMG calibration of ") >= 8
 
 
 def test_han_case1_analyses_compare_loops_rates_and_the_issue_scan():

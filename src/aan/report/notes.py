@@ -24,8 +24,9 @@ NOTES = {
   The off-diagonal (ours 0.026, paper 0.155) depends on the start-of-trial transient of s₂, which the
   paper does not specify well enough (it gives neither the averaging window nor the solver output
   grid); K stays symmetric to machine precision, as eq. (7) requires.
-* **Torque limit.** The paper has none; the safety stage saturates at 1000 N m, which never binds
-  (peak |τ_c| ≈ 380 N m at the start of trial 4).
+* **Torque limit.** The paper has none; the safety stage saturates at 1000 N m. It does not bind in the
+  paper's 4 trials (peak |τ_c| ≈ 380 N m, at the start of trial 4 with w = 0.4); the peak grows by
+  ≈ 90 N m per trial, so with more trials it binds from trial 12 (w = 0.4; w = 0.6 peaks lower).
 """,
     "cao2021/3.2": """
 * **Profile.** The printed formula, with the factor ⌊t/T⌋ + 1 and t the time within the trial, has
@@ -193,25 +194,49 @@ def _extra_31():
     for w in (0.4, 0.6):
         cf = closed_form_steady_states(w, 0.01, 10.0, 4)
         m = trial_metrics(get("cao2021/3.1").runs({"interaction_factor": w})[0].execute())
-        rows += [(w, i + 1, f"{cf[i]:.5f}", f"{m[i]['error_end'][0]:.5f}", f"{abs(cf[i] - m[i]['error_end'][0]):.1e}")
+        rows += [(w, i + 1, f"{cf[i]:.5f}", _num(m[i], ".5f", "error_end", 0),
+                  _status(m[i]) if m[i]["error_end"] is None else f"{abs(cf[i] - m[i]['error_end'][0]):.1e}")
                  for i in range(4)]
     t1 = _md_table(("w", "trial", "closed form s₁(T)", "simulated s₁(T)", "|diff|"), rows)
     rows2 = []
     for src, K0 in (("current", 1.0), ("current", 0.0), ("previous", 1.0), ("previous", 0.0)):
         res = get("cao2021/3.1").runs({"s_source": src, "stiffness_initial": K0, "trials": 2})[0].execute()
         m = trial_metrics(res)
-        qe_max = np.abs(res.traces[0, 0, :, 0] - 1.0).max()
-        rows2.append((src, K0, _fmt(m[0]["error_end"]), f"{qe_max:.2f}", _fmt(m[1]["error_end"])))
+        qe_max = np.nanmax(np.abs(res.traces[0, 0, :, 0] - 1.0))
+        rows2.append((src, K0, _fmt_trial(m[0]), f"{qe_max:.2f}", _fmt_trial(m[1])))
     t2 = _md_table(("s in eq. (7)", "K₀", "trial-1 s(T)", "trial-1 max |q_e1| [rad]", "trial-2 s(T)"), rows2)
     return ("**Closed-form check** (steady state of eq. (8) with eq. (7), constant τ = 10 N m):\n\n" + t1 +
             "\n\n**Reading of s in eq. (7).** `s_source=previous` is the iterative-learning reading (s from the "
             "previous trial at the same phase; zero in trial 1). With K₀ = 0 it has K ≡ 0 in trial 1, so "
             "nothing but the feedforward acts against τ_i and the arm drifts: q_e grows without bound "
-            "during the trial. The paper's numbers follow from the current-state reading:\n\n" + t2)
+            "during the trial (until the arm leaves its workspace, where the run stops: a trial with a status "
+            "instead of numbers). The paper's numbers follow from the current-state reading:\n\n" + t2)
 
 
 def _fmt(v):
     return "[" + ", ".join(f"{x:.3f}" for x in v) + "]"
+
+
+def _status(m) -> str:
+    """A failed trial's text: its status in capitals, and where the robot stopped."""
+    st = str(m.get("status") or "failed").upper().replace("_", " ")
+    f = m.get("stopped") or {}
+    if f.get("trial") == m.get("trial") and f.get("time") is not None:
+        st += f" at t = {f['time']:.2f} s"
+    return st
+
+
+def _fmt_trial(m, key="error_end"):
+    """A trial's vector ``key`` in the tables below, or its status when the trial failed."""
+    return _fmt(m[key]) if m.get(key) is not None else _status(m)
+
+
+def _num(m, fmt, *path):
+    """``m[path...]`` formatted, or the trial's status when it failed."""
+    v = m
+    for p in path:
+        v = None if v is None else v[p]
+    return _status(m) if v is None else format(v, fmt)
 
 
 def _extra_32():
@@ -229,8 +254,9 @@ def _extra_32():
     for ts in (3.0, 3.5, 4.0, 5.0):
         res = get("cao2021/3.2").runs({"tau_star": ts})[0].execute()
         m = trial_metrics(res)
-        rows2.append((ts, " ".join(f"{r['w']:.3f}" for r in m), " ".join(f"{r['error_end'][0]:.3f}" for r in m),
-                      " ".join(f"{r['stiffness_mean'][0][0]:.2f}" for r in m), int(res.diverged.sum())))
+        rows2.append((ts, " ".join(_num(r, ".3f", "w") for r in m),
+                      " ".join(_num(r, ".3f", "error_end", 0) for r in m),
+                      " ".join(_num(r, ".2f", "stiffness_mean", 0, 0) for r in m), int(res.diverged.sum())))
     t2 = _md_table(("τ* [N m]", "w per trial", "s₁(T) per trial", "mean K₁₁ per trial", "diverged trials"), rows2)
     return ("**Trial means of the §3.2 profile:**\n\n" + t1 + "\n\n**Sensitivity to τ\\*** (offset 1, w₁ = 0.5):\n\n"
             + t2)
@@ -242,7 +268,8 @@ def _extra_33():
         R = 1.0 if om < 5 else 0.01
         res = get("cao2021/3.3").runs({"observer_Q": om**4 * R, "observer_R": R})[0].execute()
         m = trial_metrics(res)
-        rows.append((om, " ".join(f"{r['error_end'][0]:.3f}" for r in m), f"{m[-1]['stiffness_mean'][0][0]:.3f}"))
+        rows.append((om, " ".join(_num(r, ".3f", "error_end", 0) for r in m),
+                     _num(m[-1], ".3f", "stiffness_mean", 0, 0)))
     rows.append(("paper", "0.094 0.032 0.013 0.002", "2.923"))
     return "**Observer bandwidth sweep** (ω = (Q_τ/R_e)^{1/4} [rad/s]):\n\n" + _md_table(
         ("ω", "s₁(T) per trial", "trial-4 mean K₁₁"), rows)
@@ -256,7 +283,7 @@ def _extra_34():
         runs = get("cao2021/3.4").runs({"mann_law": law, "mann_exponent": exp, "mann_error_signal": sig})
         res = runs[1].execute()
         m = trial_metrics(res)
-        rows.append((law, exp, sig, " ".join(_fmt(r["error_end"]) for r in m), f"{m[-1]['stiffness_mean'][0][0]:.3f}"))
+        rows.append((law, exp, sig, " ".join(_fmt_trial(r) for r in m), _num(m[-1], ".3f", "stiffness_mean", 0, 0)))
     rows.append(("paper", "", "", "[6.832, -0.640] [0.966, 0] [0.966, 0] [0.800, 0]", "12.501"))
     return "**mAAN readings:**\n\n" + _md_table(("law", "exponent", "r̄", "s(T) per trial", "trial-4 K₁₁"), rows)
 
@@ -276,8 +303,19 @@ def _han_case1(overrides, L_bounds=None):
     return run, res, sc.trial_metrics(res)
 
 
+def _failed(rows):
+    """The first failed row of ``rows``, or ``None``."""
+    return next((r for r in rows if r.get("status", "ok") != "ok"), None)
+
+
+def _mean_of(m, key, sl, fmt=".2f", scale=1.0):
+    """Mean of ``key`` over the rows ``m[sl]``, formatted; a failed row's status instead."""
+    bad = _failed(m[sl])
+    return _status(bad) if bad is not None else format(np.mean([r[key] for r in m[sl]]) * scale, fmt)
+
+
 def _mm(m, sl):
-    return f"{np.mean([r['cartesian_error_mean'] for r in m[sl]]) * 1e3:.2f}"
+    return _mean_of(m, "cartesian_error_mean", sl, scale=1e3)
 
 
 def _extra_han_case1():
@@ -309,8 +347,8 @@ def _extra_han_case1():
         rows.append((label, f"{kt:g} / {dd:.2f}", f"{sea.natural_frequency:.1f} / {sea.damping_ratio:.2f}",
                      f"{sea.apparent_inertia:.4f}", " ".join(f"{x:.2f}" for x in re),
                      " ".join(f"{x:.2f}" for x in re0), f"{b['L_eff_max']:.2f} → L ≤ {b['L_bounds'][1]:.2f}",
-                     f"{_mm(m, slice(0, 4))} → {_mm(m, slice(-4, None))}", f"{m[-1]['L'][0]:.2f}",
-                     f"{np.mean([r['energy'] for r in m[-4:]]):.2f}", int(res.diverged.sum()),
+                     f"{_mm(m, slice(0, 4))} → {_mm(m, slice(-4, None))}", _num(m[-1], ".2f", "L", 0),
+                     _mean_of(m, "energy", slice(-4, None)), int(res.diverged.sum()),
                      f"{_mm(m_same, slice(-4, None))}"))
     t1 = _md_table(("inner loop", "K_t / D [N m s/rad]", "ω [rad/s] / ζ", "J in eq. (20) [kg m²]",
                     f"max Re λ, Case I limb, L = {', '.join(f'{x:g}' for x in L_scan)}",
@@ -333,9 +371,10 @@ def _extra_han_case1():
                        for k in ("Q_tau",))
         rows2.append((label, "/".join(f"{float(memory_factor(0.0, rates[k][0])):.3f}" for k in ("Q_K", "Q_D", "Q_tau")),
                       mf, f"{tau_gain(-0.5, rates['Q_tau']):.2f}", f"{Lb[1]:.2f}",
-                      " ".join(f"{m[i - 1]['cartesian_error_mean'] * 1e3:.1f}" for i in ops),
+                      " ".join(_status(m[i - 1]) if m[i - 1]["cartesian_error_mean"] is None
+                               else f"{m[i - 1]['cartesian_error_mean'] * 1e3:.1f}" for i in ops),
                       f"{_mm(m, slice(0, 4))} → {_mm(m, slice(-4, None))}",
-                      f"{np.mean([r['energy'] for r in m[:4]]):.2f} → {np.mean([r['energy'] for r in m[-4:]]):.2f}",
+                      f"{_mean_of(m, 'energy', slice(0, 4))} → {_mean_of(m, 'energy', slice(-4, None))}",
                       int(res.diverged.sum())))
     t2 = _md_table(("learning rates", "memory factor K/D/τ at γ = 0", "memory factor of τ at γ = 0; −0.5",
                     "τ-gain on ε at γ = −0.5", "L upper bound",
@@ -374,3 +413,18 @@ def _extra_han_case1():
 
 EXTRA_ANALYSES = {"cao2021/3.1": _extra_31, "cao2021/3.2": _extra_32, "cao2021/3.3": _extra_33,
                   "cao2021/3.4": _extra_34, "han2023/case1": _extra_han_case1}
+
+
+def _shared_notes():
+    from ..scenarios.xu2023 import ASSUMPTIONS, CALIBRATION_NOTE
+
+    return {
+        # anchor: (scenario id prefix, title ("" for none), text); reproduce() states each once, after the
+        # first section whose id starts with the prefix, and the sections link to the anchor
+        "xu2023-emg-calibration": ("xu2023/", "EMG calibration (every `xu2023/*` section).", CALIBRATION_NOTE),
+        "xu2023-assumptions": ("xu2023/", "", ASSUMPTIONS),
+    }
+
+
+#: notes several sections share, stated once per report (see :func:`_shared_notes`)
+SHARED_NOTES = _shared_notes()

@@ -15,7 +15,19 @@ from pathlib import Path
 
 
 def publish(results: Path, docs: Path) -> Path:
+    """Copy ``results`` (a complete ``aan reproduce`` folder) into ``docs``; raises ConfigError for a folder
+    that is incomplete or changed since it was written (its manifest does not match)."""
+    from .._validate import ConfigError
+    from ..outputs import read_manifest, verify
+
     results, docs = Path(results), Path(docs)
+    manifest = read_manifest(results)
+    if manifest is None or manifest.get("kind") != "reproduce":
+        raise ConfigError(f"{results} is not a complete `aan reproduce` output (no complete manifest.json); "
+                          "run `aan reproduce --out` first")
+    problems = verify(results)
+    if problems:
+        raise ConfigError(f"{results} changed since it was written: " + "; ".join(problems[:5]))
     fig_root = docs / "reproduction"
     if fig_root.exists():
         shutil.rmtree(fig_root)
@@ -35,4 +47,9 @@ def publish(results: Path, docs: Path) -> Path:
 if __name__ == "__main__":
     if len(sys.argv) != 3:
         sys.exit("usage: python -m aan.report.publish RESULTS_DIR DOCS_DIR")
-    print(publish(Path(sys.argv[1]), Path(sys.argv[2])))
+    from .._validate import ConfigError
+
+    try:
+        print(publish(Path(sys.argv[1]), Path(sys.argv[2])))
+    except ConfigError as exc:
+        sys.exit(f"error: {exc}")

@@ -405,7 +405,7 @@ def xu_trial_metrics(result) -> list[dict]:
         num = s.get("mean", "epud_num1", "epud_num2")[0]
         den = s.get("mean", "abs_dd1", "abs_dd2")[0]
         m["epud"] = np.where(den > 0, num / np.maximum(den, 1e-300), 0.0).tolist()
-        if i in result.trace_trials:
+        if i in result.trace_trials and result.valid[i, 0]:  # a failed task's trace stops (NaN after it)
             qd = np.stack([result.signal("qd_des1", i), result.signal("qd_des2", i)])
             m["dsj"] = dimensionless_squared_jerk(qd, dt_rec).tolist()
         else:
