@@ -153,3 +153,25 @@ def test_readme_documents_exit_codes_and_pyarrow_reading():
     assert "--allow-diverged" in text and "exit code 3" in text.lower()
     assert "pq.read_table" in text and 'metadata[b"aan"]' in text
     assert ".venv/bin/aan" in text
+
+
+def test_bench_states_its_duration_and_each_stage(monkeypatch):
+    """`aan bench` says how long it takes (measured: ~2 min on 2 cores, not the ~30 s it used to say) and
+    reports each stage as it finishes. The measurement itself is replaced: speed is for benchmarks."""
+    from typer.testing import CliRunner
+
+    import aan.bench as bench
+    from aan.cli import app
+
+    def fake(*, batch, progress):
+        for stage in ("Cao", "solve_ivp", "Han", "Xu"):
+            progress(stage, 1.0)
+        return {"single_steps_per_s": 1.0, "batch_steps_per_s": 2.0, "batch_size": batch,
+                "speedup_vs_solve_ivp": 3.0}
+
+    monkeypatch.setattr(bench, "run_benchmarks", fake)
+    r = CliRunner().invoke(app, ["bench", "--json", "--batch", "7"])
+    assert r.exit_code == 0, r.output
+    assert "about 2 minutes" in r.stderr and bench.ESTIMATE in r.stderr
+    assert all(f"{s} done" in r.stderr for s in ("Cao", "Han", "Xu"))
+    assert json.loads(r.stdout)["batch_size"] == 7
