@@ -26,6 +26,7 @@ from aan.controllers import cao2021
 from aan.controllers.cao2021 import (O_C, O_OBS, O_PREV_S, O_WPREV, sigmoid, stiffness_coefficient,
                                      stiffness_update)
 from aan.metrics import stiffness_mean, trial_metrics
+from aan.sim import TrialSummary as TrialSummaryT
 from aan.robots import Arm2, Arm2Params
 from paper_model import impedance_np, sigmoid_np
 
@@ -262,6 +263,76 @@ def test_compiled_cao_law_with_observer_subtracts_the_estimate(rng):
         np.testing.assert_array_equal(sig[8:10], x[6:8])
 
 
+# hand-chosen M, C, G in the mcg layout [M11, M12, M22, C11, C12, C21, C22, G1, G2]
+D_HAND = np.array([2.0, 0.3, 1.0, 0.1, -0.2, 0.4, 0.05, 1.5, -0.7])
+
+
+def _cao_hand(s_source="current", observer=None, x_extra=()):
+    x = np.r_[1.2, 0.4, 0.5, -0.3, x_extra]
+    r = np.array([1.0, 0.7, 0.1, 0.2, 0.5, -0.1])
+    ctrl = CaoController(s_source=s_source, observer=observer)
+    pc = ctrl.base_params()
+    pc[O_C] = float(stiffness_coefficient(0.4, 0.1))
+    pc[O_WPREV] = 0.6
+    kprev = np.array([2.0, 0.5, 3.0, 1.0, 2.0])  # K(t−T) = [[2, 0.5], [0.5, 3]]; s(t−T) = (1, 2)
+    u = np.full(2, np.nan)
+    sig = np.full(len(cao2021.SIGNALS), np.nan)
+    pout = np.full(cao2021.N_PROFILE_KS, np.nan)
+    cao2021.cao_law(pc, 0.0, x, 4, r, np.zeros(2), kprev, D_HAND, u, sig, pout, np.zeros(64))
+    return u, sig, pout
+
+
+def test_stiffness_coefficient_hand_value():
+    """c = (1 − w)/((1 + γ − w) w) at w = 0.4, γ = 0.1: 0.6/(0.7 · 0.4) = 15/7."""
+    assert float(stiffness_coefficient(0.4, 0.1)) == pytest.approx(15.0 / 7.0, rel=1e-15)
+
+
+def test_cao_law_eq7_and_eq3_hand_values_with_nonzero_K12():
+    """q_e = (0.2, −0.3), q̇_e = (0.4, −0.5), s = (0.6, −0.8); c = 15/7, w_{i−1} = 0.6, K(t−T) = [[2, 0.5], [0.5, 3]].
+
+    Eq. (7): s sᵀ + w_{i−1} K(t−T) = [[0.36 + 1.2, −0.48 + 0.3], [·, 0.64 + 1.8]] = [[1.56, −0.18], [−0.18, 2.44]],
+    K = 15/7 · that. K s = 15/7 · (0.936 + 0.144, −0.108 − 1.952) = (16.2/7, −30.9/7).
+    Eq. (3): M q̈_r = (0.32, 0.43) with q̈_r = q̈_d − q̇_e = (0.1, 0.4), C q̇_r = (−0.11, −0.015) with
+    q̇_r = q̇_d − q_e = (−0.1, 0.5), G = (1.5, −0.7): τ = −K s + M q̈_r + C q̇_r + G
+    = (−16.2/7 + 0.32 − 0.11 + 1.5, 30.9/7 + 0.43 − 0.015 − 0.7) = (−0.60429, 4.12929).
+    """
+    u, sig, pout = _cao_hand()
+    K = 15.0 / 7.0 * np.array([[1.56, -0.18], [-0.18, 2.44]])
+    np.testing.assert_allclose(pout[:3], [K[0, 0], K[0, 1], K[1, 1]], rtol=1e-14)
+    np.testing.assert_allclose(sig[4:8], K.ravel(), rtol=1e-14)
+    np.testing.assert_allclose(u, [-16.2 / 7 + 0.32 - 0.11 + 1.5, 30.9 / 7 + 0.43 - 0.015 - 0.7], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(sig[:4], [0.6, -0.8, 1.0, np.sqrt(0.13)], rtol=1e-14)
+
+
+def test_cao_law_previous_trial_s_and_observer_compensation_hand_values():
+    """ILC reading: s(t−T) = (1, 2) in eq. (7): s sᵀ + 0.6 K(t−T) = [[2.2, 2.3], [2.3, 5.8]]; the torque still
+    uses the current s = (0.6, −0.8) in −K s; the current s is stored for the next trial.
+    Eq. (25): the observer's τ̂ = x[oz+2:oz+4] = (2, −1) is subtracted."""
+    from aan.observers import MomentumObserver
+
+    u, sig, pout = _cao_hand(s_source="previous")
+    K = 15.0 / 7.0 * np.array([[2.2, 2.3], [2.3, 5.8]])
+    np.testing.assert_allclose(pout, [K[0, 0], K[0, 1], K[1, 1], 0.6, -0.8], rtol=1e-14)
+    Ks = K @ [0.6, -0.8]
+    np.testing.assert_allclose(u, -Ks + [0.32 - 0.11 + 1.5, 0.43 - 0.015 - 0.7], rtol=0, atol=1e-13)
+    u0, _, _ = _cao_hand()
+    u_obs, sig_obs, _ = _cao_hand(observer=MomentumObserver(), x_extra=(0.0, 0.0, 2.0, -1.0))
+    np.testing.assert_allclose(u_obs, u0 - [2.0, -1.0], rtol=0, atol=1e-13)
+    np.testing.assert_array_equal(sig_obs[8:10], [2.0, -1.0])
+
+
+def test_error_factor_reads_the_named_signal_and_statistic():
+    """w = σ(r̄ − r*) with r* = 0.8: the named (statistic, signal) holds 0.8 + ln 3 (σ = 3/4 exactly); every other
+    entry holds 0.8 − ln 3 (σ = 1/4)."""
+    names = ("s_norm", "e_norm", "q1")
+    for signal, stat, col in (("s_norm_mean", "mean", 0), ("e_norm_mean", "mean", 1), ("q1_end", "final", 2)):
+        tables = {k: np.full((1, 3), 0.8 - np.log(3.0)) for k in ("mean", "rms", "final")}
+        tables[stat][0, col] = 0.8 + np.log(3.0)
+        summ = TrialSummaryT(0, names, tables["mean"], tables["rms"], tables["final"], np.zeros((1, 4)))
+        assert ErrorFactor(signal=signal).update(summ)[0] == pytest.approx(0.75, rel=1e-14)
+    assert ErrorFactor(w_first=0.3).first(2).tolist() == [0.3, 0.3]
+
+
 def test_law_uses_the_controller_model_not_the_plant(rng):
     """With a mismatched model (τ_c from the controller's M, C, G) the torque follows the model."""
     model = Arm2Params(m2=0.8, I2=0.07)
@@ -364,14 +435,27 @@ def test_paper_34_published_computation_and_compliance(scenario_results):
     # 'the system under the controller defined by eq. (3) behaves more compliantly'
     Kc, Km = stiffness_mean(cao)[-1, 0], stiffness_mean(mann)[-1, 0]
     assert Kc[0, 0] < Km[0, 0] and Kc[1, 1] < Km[1, 1]
+    # and by how much: the paper's final mean K of eq. (3) is [9.141, 0.117; 0.117, 0.406] (diagonal within 3 %;
+    # the off-diagonal is 0.020 here, see docs/reproduction.md); mAAN's gain is a multiple of K₁ = I, and with
+    # K s = τ at the trial end (M ṡ + C s + K s = τ at rest) it is τ₁/s₁(T) = 10/s₁(T)
+    np.testing.assert_allclose(np.diag(Kc), [9.141, 0.406], rtol=0.03)
+    assert Km[0, 1] == 0.0 and Km[1, 0] == 0.0 and Km[0, 0] == Km[1, 1]
+    s_mann = mann.stat("final", "s1")[:, 0, 0]
+    np.testing.assert_allclose(mann.record("K11_trial")[:, 0], 10.0 / s_mann, rtol=1e-3)
+    np.testing.assert_allclose(stiffness_mean(mann)[:, 0, 0, 0], mann.record("K11_trial")[:, 0], rtol=1e-12)
+    assert Km[0, 0] > 1.2 * Kc[0, 0] and Km[1, 1] > 10 * Kc[1, 1]
 
 
 def test_previous_s_reading_with_zero_initial_stiffness_drifts(scenario_results):
     prev = scenario_results("cao2021/3.1", {"s_source": "previous", "stiffness_initial": 0.0})["cao"]
     cur = scenario_results("cao2021/3.1", {"interaction_factor": 0.4})["cao"]
-    # trial 1: s(t − T) = 0 and K₀ = 0, so K ≡ 0 exactly
+    # trial 1: s(t − T) = 0 and K₀ = 0, so K ≡ 0 exactly, until the drift leaves the arm's workspace and the
+    # engine stops the trial (NaN afterwards)
+    assert prev.status_name(0) == "out_of_workspace"
     K1 = kmat(prev, 0)
-    assert np.all(K1 == 0.0)
+    ran = np.isfinite(K1).all(axis=(1, 2))
+    assert ran.sum() > 100 and np.all(ran[:ran.sum()])
+    assert np.all(K1[ran] == 0.0)
     # no feedback: M ṡ + C s = τ, the error grows far beyond the current-state reading's bounded error
     qe_prev = np.abs(prev.stat("final", "q1")[0, 0, 0] - 1.0)
     qe_cur = np.abs(cur.stat("final", "q1")[0, 0, 0] - 1.0)

@@ -47,7 +47,8 @@ def _summary(i, F_par, F_perp_abs, F_perp=0.0):
     mean[:, names.index("F_par")] = F_par
     mean[:, names.index("F_perp_abs")] = F_perp_abs
     mean[:, names.index("F_perp")] = F_perp
-    return TrialSummary(i, names, mean, mean.copy(), mean.copy(), np.zeros((len(F_par), 8)))
+    # rms and final hold decoys (|r| > 3, |r_v| > 0.5): the adapter must read the trial means of eqs. (26)–(27)
+    return TrialSummary(i, names, mean, np.full_like(mean, 50.0), np.full_like(mean, -50.0), np.zeros((len(F_par), 8)))
 
 
 def test_adaptation_follows_eq28_eq32_with_clamps():
@@ -149,10 +150,15 @@ def test_paper_fast_loop_gain_is_unstable_without_learning():
     res = simulate(SEAArm2(sea=SEAParams(k_fast=K_FAST_PAPER)), ConstantTorque([0.0, 0.0]), ref, HanController(),
                    q0=q0[0], qd0=qd0[0], options=SimOptions(trial_period=4.0, trials=1, record_every=10),
                    safety=SafetyConfig(torque_limit=(1e3, 1e3)))
+    # the runaway leaves the robot's workspace and the engine stops the trial there (NaN afterwards)
+    assert res.status_name(0) == "out_of_workspace"
     defl = np.abs(res.signal("th1", 0) - res.signal("q1", 0))
+    ran = np.isfinite(defl)
+    assert ran.sum() > 40 and np.all(ran[:ran.sum()])  # it ran for a while, then stopped
+    defl = defl[ran]
     n = len(defl) // 4
     assert defl[-n:].max() > 5 * defl[:n].max()
-    assert res.signal("cart_err", 0)[-n:].max() > 0.1  # > 10 cm off the path by the end
+    assert res.signal("cart_err", 0)[ran][-n:].max() > 0.1  # > 10 cm off the path before the stop
 
 
 # ---------------------------------------------------------------------------
@@ -193,7 +199,8 @@ def test_named_rates_and_explicit_rates_exclude_each_other():
 @pytest.mark.parametrize("rates", ["paper", "memory"])
 def test_learned_profile_carries_over_with_the_predicted_weight(rates):
     """In a simulated Case I, each sample of τ(t) in operation i is m·τ_{i−1}(t) + m·Q_τ·ε_i(t), m = 1/(1+(1+γ_i)Q_τ),
-    exactly (the engine's learned-profile mechanism and eq. (30)); with the memory preset the carried part
+    exactly (the engine's learned-profile mechanism and eq. (30)), and likewise K_jj with Q_K and εⱼeⱼ and D_jj with
+    Q_D and εⱼėⱼ (the rates differ: Q_K = 5 Q_D, so a rate swapped fails); with the memory preset the carried part
     m·τ_{i−1} is about half of τ and growing, with the paper's rates a few per cent."""
     from aan.scenarios import get
 
@@ -202,6 +209,7 @@ def test_learned_profile_carries_over_with_the_predicted_weight(rates):
     res = run.execute()
     gam = res.record("gamma")[:, 0]
     Q = run.controller.gains.Q_tau
+    g = run.controller.gains
     carried = []
     for i in range(2, 4):  # operation 1 learns nothing (eq. (31)); 2 carries zero; 3 and 4 carry
         for j in (1, 2):
@@ -210,7 +218,188 @@ def test_learned_profile_carries_over_with_the_predicted_weight(rates):
             m = float(han2023.memory_factor(gam[i], Q[j - 1]))
             np.testing.assert_allclose(tau, m * tau_prev + m * Q[j - 1] * eps, rtol=1e-10, atol=1e-12)
             carried.append(np.abs(m * tau_prev).sum() / np.abs(tau).sum())
+            # the diagonal stiffness and damping, each with its own rate: K_jj ← ε_j e_j (Q_K), D_jj ← ε_j ė_j (Q_D),
+            # ė_j = ε_j − λ e_j (Han's e = q_d − q)
+            e = res.signal(f"e{j}", i)
+            ed = eps - g.lam * e
+            for name, Qx, target in ((f"K{j}{j}", g.Q_K[j - 1], eps * e), (f"D{j}{j}", g.Q_D[j - 1], eps * ed)):
+                X, X_prev = res.signal(name, i), res.signal(name, i - 1)
+                mx = float(han2023.memory_factor(gam[i], Qx))
+                np.testing.assert_allclose(X, mx * X_prev + mx * Qx * target, rtol=1e-9,
+                                           atol=1e-12 * np.abs(X).max(), err_msg=f"{name}, operation {i + 1}")
     if rates == "memory":
         assert min(carried) > 0.4  # 0.48 in operation 3, 0.64 in operation 4
     else:
         assert max(carried) < 0.1  # 0.065 and 0.083
+
+
+# ---------------------------------------------------------------------------
+# every term of eqs. (21)–(22) and (30) at one hand-computed point, learning on
+# ---------------------------------------------------------------------------
+# hand-chosen model terms in the mcg layout [M11, M12, M22, C11, C12, C21, C22, G1, G2]
+D_HAND = np.array([2.0, 0.3, 1.0, 0.1, -0.2, 0.4, 0.05, 1.5, -0.7])
+
+
+def _hand_pc(learn, gamma=0.25):
+    """λ = 2, J = 0.5, L = diag(2, 3), Q_K = diag(50, 5), Q_D = diag(10, 2), Q_τ = diag(20, 4): every rate
+    distinct, so a rate or row swapped changes the answer."""
+    g = HanGains(lam=2.0, L0=(2.0, 3.0), Q_K=(50.0, 5.0), Q_D=(10.0, 2.0), Q_tau=(20.0, 4.0))
+    pc = HanController(gains=g, J=0.5).base_params()
+    pc[han2023.O_LEARN] = 1.0 if learn else 0.0
+    pc[han2023.O_GAMMA] = gamma
+    return pc
+
+
+def _hand_call(pc, prof_prev, x=None, r=None, tau_h=(0.0, 0.0), w=None):
+    x = np.r_[0.3, 0.5, 1.0, -0.5, 0.0, 0.0, 0.0, 0.0] if x is None else x
+    r = np.r_[0.4, 0.3, 1.3, 0.0, 0.2, -0.1] if r is None else r
+    u = np.full(2, np.nan)
+    sig = np.full(len(han2023.SIGNALS), np.nan)
+    pout = np.full(han2023.N_PROFILE, np.nan)
+    w = np.zeros(64) if w is None else w
+    han2023.han_law(pc, 0.0, np.asarray(x, float), 8, np.asarray(r, float), np.asarray(tau_h, float),
+                    np.asarray(prof_prev, float), D_HAND, u, sig, pout, w)
+    return u, sig, pout
+
+
+#: previous operation's profile at this phase: K(t−T) = [[1, 2], [3, 4]], D(t−T) = [[0.5, −1], [1, 2]],
+#: τ(t−T) = (0.2, −0.1)
+PROF_PREV = np.array([1.0, 2.0, 3.0, 4.0, 0.5, -1.0, 1.0, 2.0, 0.2, -0.1])
+
+
+def test_learning_law_eq30_hand_values_with_distinct_rates():
+    """Han's e = q_d − q = (0.4 − 0.3, 0.3 − 0.5) = (0.1, −0.2), ė = (1.3 − 1.0, 0 + 0.5) = (0.3, 0.5),
+    ε = ė + λe = (0.5, 0.1); γ = 0.25, so 1 + γ = 1.25.
+
+    Eq. (30) with Q on the left (Q ε eᵀ scales row i by Q_i), solved for X(t):
+    X = (X(t−T) + Q_i·target)/(1 + 1.25 Q_i), denominators 63.5 / 7.25 (Q_K), 13.5 / 3.5 (Q_D), 26 / 6 (Q_τ).
+
+    * K: ε eᵀ = [[0.05, −0.1], [0.01, −0.02]] → K = [[3.5, −3], [3.05, 3.9]] / [63.5; 7.25];
+    * D: ε ėᵀ = [[0.15, 0.25], [0.03, 0.05]] → D = [[2.0, 1.5], [1.06, 2.1]] / [13.5; 3.5];
+    * τ: ε → τ = (10.2/26, 0.3/6).
+    """
+    pc = _hand_pc(learn=True)
+    u, sig, pout = _hand_call(pc, PROF_PREV)
+    K = np.array([[3.5 / 63.5, -3.0 / 63.5], [3.05 / 7.25, 3.9 / 7.25]])
+    D = np.array([[2.0 / 13.5, 1.5 / 13.5], [1.06 / 3.5, 2.1 / 3.5]])
+    tau = np.array([10.2 / 26.0, 0.3 / 6.0])
+    np.testing.assert_allclose(pout, np.r_[K.ravel(), D.ravel(), tau], rtol=1e-13, atol=1e-15)
+    names = han2023.SIGNALS
+    for name, v in (("K11", K[0, 0]), ("K22", K[1, 1]), ("D11", D[0, 0]), ("D22", D[1, 1]),
+                    ("tau1", tau[0]), ("tau2", tau[1])):
+        assert sig[names.index(name)] == pytest.approx(v, rel=1e-13)
+    # the printed eq. (30) holds for every element with its own rate: X − X(t−T) = Q (target − (1+γ) X)
+    e, ed = np.array([0.1, -0.2]), np.array([0.3, 0.5])
+    eps = ed + 2.0 * e
+    for X, Xp, Q, target in ((K, PROF_PREV[:4].reshape(2, 2), [50.0, 5.0], np.outer(eps, e)),
+                             (D, PROF_PREV[4:8].reshape(2, 2), [10.0, 2.0], np.outer(eps, ed)),
+                             (tau, PROF_PREV[8:], [20.0, 4.0], eps)):
+        Qm = np.diag(Q)
+        np.testing.assert_allclose(X - Xp, Qm @ (target - 1.25 * X), rtol=1e-12, atol=1e-14)
+
+
+def test_control_law_eq21_hand_value_learning_on_and_off():
+    """q̈_ref = q̈_d + λė = (0.2 + 0.6, −0.1 + 1.0) = (0.8, 0.9), q̇_ref = q̇_d + λe = (1.5, −0.4);
+    (M + J) q̈_ref = ([2.5, 0.3; 0.3, 1.5]·(0.8, 0.9)) = (2.27, 1.59); C q̇_ref = (0.15 + 0.08, 0.6 − 0.02)
+    = (0.23, 0.58); u_ref = (2.27 + 0.23 + 1.5, 1.59 + 0.58 − 0.7) = (4.0, 1.47); L ε = (2·0.5, 3·0.1) = (1.0, 0.3).
+
+    Learning off (eq. (31)): u = u_ref + Lε = (5.0, 1.77). Learning on: + K e + D ė + τ with the learned values
+    of the previous test (K, D not symmetric, so a transposed product changes the answer).
+    """
+    u_off, _, pout_off = _hand_call(_hand_pc(learn=False), PROF_PREV)
+    np.testing.assert_allclose(u_off, [5.0, 1.77], rtol=0, atol=1e-13)
+    np.testing.assert_array_equal(pout_off, 0.0)
+    u_on, sig, _ = _hand_call(_hand_pc(learn=True), PROF_PREV)
+    K = np.array([[3.5 / 63.5, -3.0 / 63.5], [3.05 / 7.25, 3.9 / 7.25]])
+    D = np.array([[2.0 / 13.5, 1.5 / 13.5], [1.06 / 3.5, 2.1 / 3.5]])
+    tau = np.array([10.2 / 26.0, 0.3 / 6.0])
+    e, ed = np.array([0.1, -0.2]), np.array([0.3, 0.5])
+    expected = np.array([5.0, 1.77]) + K @ e + D @ ed + tau
+    np.testing.assert_allclose(u_on, expected, rtol=0, atol=1e-13)
+    assert sig[han2023.SIGNALS.index("u_sq")] == pytest.approx(expected @ expected, rel=1e-13)
+    np.testing.assert_allclose(sig[:4], [0.1, -0.2, 0.5, 0.1], rtol=1e-14)
+
+
+def test_forgetting_factor_enters_every_learned_term():
+    """γ = −0.5 halves (1 + γ): denominators 1 + 0.5·Q: K11 = 3.5/26, D11 = 2.0/6, τ1 = 10.2/11."""
+    _, _, pout = _hand_call(_hand_pc(learn=True, gamma=-0.5), PROF_PREV)
+    np.testing.assert_allclose(pout[[0, 4, 8]], [3.5 / 26.0, 2.0 / 6.0, 10.2 / 11.0], rtol=1e-13)
+
+
+def _fk(q, l1, l2):
+    """Planar forward kinematics: p = (l1 cos q1 + l2 cos(q1+q2), l1 sin q1 + l2 sin(q1+q2))."""
+    return np.array([l1 * np.cos(q[0]) + l2 * np.cos(q[0] + q[1]), l1 * np.sin(q[0]) + l2 * np.sin(q[0] + q[1])])
+
+
+def test_force_projection_uses_the_actual_jacobian_and_the_reference_direction():
+    """F = J(q)^{-T} τ_h at the *actual* q, projected on the direction of J(q_d) q̇_d (eqs. (24)–(25)).
+
+    q = (1.2, −1.4) ≠ q_d = (1.0, −1.2); q̇_d with J(q_d) q̇_d = (0.3, 0.4): direction t = (0.6, 0.8),
+    normal (−t_y, t_x) = (−0.8, 0.6). With F = (1, 2): F_∥ = 0.6 + 1.6 = 2.2, F_⊥ = −0.8 + 1.2 = 0.4;
+    with F = (−1, −2): F_⊥ = −0.4, |F_⊥| = 0.4. Where q̇_d = 0 the last direction is kept.
+    """
+    l1, l2 = HAN_LINKS.l1, HAN_LINKS.l2
+    q, q_d = np.array([1.2, -1.4]), np.array([1.0, -1.2])
+    qdot_d = np.linalg.solve(planar_jacobian(q_d, l1, l2), [0.3, 0.4])
+    Jq = planar_jacobian(q, l1, l2)
+    pc = HanController().base_params()
+    names = han2023.SIGNALS
+    x = np.r_[q, 0.0, 0.0, q, 0.0, 0.0]
+    w = np.zeros(64)
+    for F, par, perp in (([1.0, 2.0], 2.2, 0.4), ([-1.0, -2.0], -2.2, -0.4)):
+        _, sig, _ = _hand_call(pc, np.zeros(han2023.N_PROFILE), x=x, r=np.r_[q_d, qdot_d, 0.0, 0.0],
+                               tau_h=Jq.T @ np.array(F), w=w)
+        assert sig[names.index("F_par")] == pytest.approx(par, abs=1e-12)
+        assert sig[names.index("F_perp")] == pytest.approx(perp, abs=1e-12)
+        assert sig[names.index("F_perp_abs")] == pytest.approx(abs(perp), abs=1e-12)
+        assert sig[names.index("cart_err")] == pytest.approx(np.linalg.norm(_fk(q, l1, l2) - _fk(q_d, l1, l2)),
+                                                             rel=1e-12)
+    # at rest on the reference (a target): the direction of the previous call is kept
+    _, sig, _ = _hand_call(pc, np.zeros(han2023.N_PROFILE), x=x, r=np.r_[q_d, 0.0, 0.0, 0.0, 0.0],
+                           tau_h=Jq.T @ np.array([1.0, 2.0]), w=w)
+    assert sig[names.index("F_par")] == pytest.approx(2.2, abs=1e-12)
+    assert sig[names.index("F_perp")] == pytest.approx(0.4, abs=1e-12)
+
+
+def _summary_stats(i, F_par, F_perp_abs, F_perp):
+    """Trial summary with the named means; rms and final hold decoys (reading them changes the answer)."""
+    names = han2023.SIGNALS
+    B = len(F_par)
+    mean = np.zeros((B, len(names)))
+    mean[:, names.index("F_par")] = F_par
+    mean[:, names.index("F_perp_abs")] = F_perp_abs
+    mean[:, names.index("F_perp")] = F_perp
+    return TrialSummary(i, names, mean, np.full_like(mean, 5.0), np.full_like(mean, -5.0), np.zeros((B, 8)))
+
+
+@pytest.mark.parametrize("vertical, zeta", [("abs", 0.2), ("signed", -0.2)])
+def test_adapter_reads_the_trial_mean_of_the_configured_vertical_signal(vertical, zeta):
+    """Mean F_⊥ = −0.8 (|·| > 0.5 → ζ = −0.2, eq. (51)) but mean |F_⊥| = 0.05 (< 0.1 → ζ = +0.2): the
+    reading decides γ₂ = (1 + ζ)(1 + 0) − 1 = ζ. F_∥ mean = 2 → η = −0.2 (eq. (50)), L₂ = 0.8 L₀ = (1.6, 2.4);
+    the rms/final decoys (5, −5) would give η = 2 (|r| > 3) and ζ = −0.2."""
+    g = HanGains(L0=(2.0, 3.0), vertical=vertical, L_bounds=(0.5, 10.0))
+    ad = HanController(gains=g).adapter(1)
+    ad.before_trial(0, [])
+    pc, rec = ad.before_trial(1, [_summary_stats(0, [2.0], [0.05], [-0.8])])
+    assert rec["gamma"][0] == pytest.approx(zeta, abs=1e-15)
+    assert pc[0, han2023.O_GAMMA] == pytest.approx(zeta, abs=1e-15)
+    np.testing.assert_allclose(pc[0, han2023.O_L:han2023.O_L + 2], [1.6, 2.4], rtol=1e-14)
+    np.testing.assert_allclose([rec["L1"][0], rec["L2"][0]], [1.6, 2.4], rtol=1e-14)
+    assert rec["r_tangential_prev"][0] == 2.0
+    assert rec["r_vertical_prev"][0] == (0.05 if vertical == "abs" else -0.8)
+
+
+def test_adapter_eta_is_the_cumulative_eq28_rate():
+    """Eq. (28): L_i = (1 + η_i) L₀ with η_i = (1 + η)(1 + η_{i−1}) − 1. r = −2 (η = 0.2), then r = −2, then
+    r = 0.5 (η = 0): η₁ = 0.2, η₂ = 1.2² − 1 = 0.44, η₃ = 0.44; with the upper bound 2.5 on L = 2(1 + η₂) = 2.88
+    the clamp gives L = 2.5 and η₂ = 0.25."""
+    for hi, etas in ((10.0, [0.2, 0.44, 0.44]), (2.5, [0.2, 0.25, 0.25])):
+        ad = HanController(gains=HanGains(L_bounds=(0.5, hi))).adapter(1)
+        ad.before_trial(0, [])
+        hist = []
+        for i, r in enumerate([-2.0, -2.0, 0.5], start=1):
+            hist.append(_summary_stats(i - 1, [r], [0.3], [0.3]))
+            _, rec = ad.before_trial(i, hist)
+            assert rec["eta"][0] == pytest.approx(etas[i - 1], rel=1e-14)
+            assert rec["L1"][0] == pytest.approx(2.0 * (1 + etas[i - 1]), rel=1e-14)
+            assert rec["gamma"][0] == 0.0  # 0.1 <= |r_v| = 0.3 <= 0.5: ζ = 0

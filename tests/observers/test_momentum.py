@@ -120,6 +120,26 @@ def test_observer_kernel_equals_numpy_eq21(rng):
         assert np.all(np.isnan(dx[:4]))     # the plant part is not the observer's to write
 
 
+def test_observer_derivative_hand_value_every_term():
+    """Eq. (21) with a hand-packed observer: L = [[1, 2], [3, 4], [5, 6], [7, 8]] (rows: p̂₁, p̂₂, τ̂₁, τ̂₂),
+    A = [[−1, 0.5], [0.2, −2]] and hand-chosen M = [[2, 0.3], [0.3, 1]], C = [[0.1, −0.2], [0.4, 0.05]], G = (1.5, −0.7).
+
+    q̇ = (0.5, −0.3): p = M q̇ = (0.91, −0.15); Cᵀq̇ = (0.05 − 0.12, −0.1 − 0.015) = (−0.07, −0.115);
+    τ_c = (3, −4): u = Cᵀq̇ − G + τ_c = (1.43, −3.415). p̂ = (0.8, −0.1), τ̂ = (2, −1): innovation (0.11, −0.05),
+    L·innovation = (0.01, 0.13, 0.25, 0.37).
+    dp̂ = u + τ̂ + (0.01, 0.13) = (3.44, −4.285); dτ̂ = A τ̂ + (0.25, 0.37) = (−2.5 + 0.25, 2.4 + 0.37) = (−2.25, 2.77).
+    """
+    from aan.observers.momentum import observer_deriv
+
+    p = np.r_[np.arange(1.0, 9.0), -1.0, 0.5, 0.2, -2.0]
+    d = np.array([2.0, 0.3, 1.0, 0.1, -0.2, 0.4, 0.05, 1.5, -0.7])
+    x = np.array([0.7, -0.2, 0.5, -0.3, 0.8, -0.1, 2.0, -1.0])
+    dx = np.full(8, np.nan)
+    observer_deriv(p, 0, x, 4, np.array([3.0, -4.0]), d, dx)
+    np.testing.assert_allclose(dx[4:], [3.44, -4.285, -2.25, 2.77], rtol=0, atol=1e-13)
+    assert np.isnan(dx[:4]).all()
+
+
 def test_initial_state_is_measured_momentum_and_carries_estimate(rng):
     params = Arm2Params()
     x = np.c_[rng.uniform(-2, 2, (3, 2)), rng.normal(0, 2, (3, 2))]

@@ -123,7 +123,10 @@ def _setpoint_run(arm, L, T=3.0, dq0=(0.05, -0.04), record_every=1):
     ctrl = HanController(gains=HanGains(L0=(L, L)), J=arm.sea.J)
     res = simulate(arm, ConstantTorque([0.0, 0.0]), Setpoint(q_goal), ctrl, q0=q_goal + np.array(dq0),
                    qd0=[0.0, 0.0], options=SimOptions(trial_period=T, trials=1, record_every=record_every),
-                   safety=SafetyConfig(torque_limit=(1e3, 1e3)))
+                   # the loop's mathematics, not a device: the paper's soft SEA swings the elbow past 4π rad/s
+                   # (out of the arm's workspace) near the end of 3 s, which the comparison with the reduced
+                   # model needs to see
+                   safety=SafetyConfig(torque_limit=(1e3, 1e3), workspace="off"))
     return res, q_goal, ctrl
 
 

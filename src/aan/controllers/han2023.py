@@ -268,6 +268,11 @@ class HanController(Controller):
     def __repr__(self):
         return f"HanController(gains={self.gains!r})"
 
+    def result_meta(self) -> dict:
+        """What the metrics must know of this controller (copied into ``SimulationResult.meta``): the
+        r^vertical reading of eq. (27), so that the reported factor is the one the adapter used."""
+        return {"vertical": self.gains.vertical}
+
     @property
     def kernels(self):
         return han_law, zdot_none

@@ -122,3 +122,7 @@ class Controller(ABC):
     def initial_z(self, x_plant: np.ndarray, z_prev: np.ndarray | None) -> np.ndarray:
         """Internal states at a trial start, (B, nz), given the plant state (B, nxp)."""
         return np.zeros((x_plant.shape[0], self.nz))
+
+    def result_meta(self) -> dict:
+        """JSON-able facts about this controller that its metrics need (copied into the result's ``meta``)."""
+        return {}

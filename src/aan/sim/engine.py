@@ -308,7 +308,9 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
         kernel_status=np.stack(status_all),
         samples=np.stack(steps_all),
         options=options,
-        meta={"provenance": provenance(options=_options_json(options), safety=_safety_json(safety),
+        # a controller may state what its metrics must know of it (e.g. Han's r^vertical reading)
+        meta={**(controller.result_meta() if hasattr(controller, "result_meta") else {}),
+              "provenance": provenance(options=_options_json(options), safety=_safety_json(safety),
                                        robot=repr(robot), batch_size=B)},
     )
 
