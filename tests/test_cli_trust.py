@@ -33,22 +33,34 @@ def test_diverged_run_reports_null_and_exits_3():
         assert t["stopped"] == {"status": "out_of_workspace", "trial": 1, "time": pytest.approx(1e-3)}
     assert d["runs"]["cao"]["status"] == {"robots": 1, "ok": 0, "diverged": 0, "out_of_workspace": 1, "held": 0}
     assert "OUT OF WORKSPACE in trial 1" in r.stderr
-    r2 = aan("run", "cao2021/3.1", "--set", "q0=[1e308,1e308]", "--json", "--allow-diverged", *FAST)
-    assert r2.returncode == 0
-    assert json.loads(r2.stdout)["trials"][0]["error_end"] is None
 
 
-def test_diverged_run_in_text_mode_says_so():
-    r = aan("run", "cao2021/3.1", "--set", "q0=[1e308,1e308]", *FAST)
-    assert r.returncode == 3
+def test_diverged_run_in_text_mode_says_so_and_may_be_allowed():
+    r = aan("run", "cao2021/3.1", "--set", "q0=[1e308,1e308]", "--allow-diverged", *FAST)
+    assert r.returncode == 0, r.stderr
     assert "OUT OF WORKSPACE" in r.stdout and "0.0000" not in r.stdout
+    assert "robot(s) failed" in r.stderr and "exit code 3" not in r.stderr
 
 
-def test_good_run_exits_0_with_provenance(tmp_path):
-    out = tmp_path / "res"
+@pytest.fixture(scope="module")
+def cao_out(tmp_path_factory):
+    """One complete `aan run cao2021/3.1 --out` folder (copied by the tests that change it)."""
+    out = tmp_path_factory.mktemp("cao") / "res"
     r = aan("run", "cao2021/3.1", "--json", "--out", str(out), *FAST)
     assert r.returncode == 0, r.stderr
-    d = json.loads(r.stdout)
+    return out, json.loads(r.stdout)
+
+
+def _copy(src: Path, tmp_path: Path) -> Path:
+    import shutil
+
+    dst = tmp_path / "res"
+    shutil.copytree(src, dst)
+    return dst
+
+
+def test_good_run_exits_0_with_provenance(cao_out):
+    out, d = cao_out
     assert d["ok"] is True and d["failures"] == []
     assert all(t["status"] == "ok" for t in d["trials"])
     prov = d["provenance"]
@@ -84,11 +96,10 @@ def test_bad_out_is_rejected_before_any_work(tmp_path, make, what):
     assert len(r.stderr.strip().splitlines()) == 1
 
 
-def test_out_replaces_an_earlier_run_and_han_writes_its_own_figures(tmp_path):
+def test_out_replaces_an_earlier_run_and_han_writes_its_own_figures(cao_out, tmp_path):
     """--out into an earlier complete folder replaces it whole; a Han run writes its own report figure
     (before, --out always drew Cao's figure and raised KeyError: no signal 's1')."""
-    out = tmp_path / "res"
-    assert aan("run", "cao2021/3.1", "--out", str(out), *FAST).returncode == 0
+    out = _copy(cao_out[0], tmp_path)
     r = aan("run", "han2023/case1", "--set", "operations=2", "--out", str(out))
     assert r.returncode == 0, r.stderr
     assert verify(out) == []
@@ -98,9 +109,8 @@ def test_out_replaces_an_earlier_run_and_han_writes_its_own_figures(tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging folder left
 
 
-def test_interrupted_run_leaves_the_earlier_output_untouched(tmp_path):
-    out = tmp_path / "res"
-    assert aan("run", "cao2021/3.1", "--out", str(out), *FAST).returncode == 0
+def test_interrupted_run_leaves_the_earlier_output_untouched(cao_out, tmp_path):
+    out = _copy(cao_out[0], tmp_path)
     before = (out / MANIFEST).read_text()
     p = subprocess.Popen([sys.executable, "-m", "aan.cli", "run", "cao2021/3.1", "--out", str(out),
                           "--set", "trials=100000", "--set", "trial_period=1"],
