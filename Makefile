@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 OUT    ?= results
 
-.PHONY: reproduce test test-all bench docs clean
+.PHONY: reproduce test test-all bench docs clean mutants mutants-report
 
 $(BIN)/python:
 	@echo ">> creating the virtual environment $(VENV) with $(PYTHON)"
@@ -35,6 +35,15 @@ test-all: $(VENV)/.installed-test
 
 docs: reproduce
 	$(BIN)/python -m aan.report.publish $(OUT) docs
+
+# Mutation testing (issue 15; not part of `make test`): resumable cosmic-ray sessions in
+# mutation/sessions/, report in docs/mutation.md. `make mutants MODULE=src/aan/controllers/pehlivan2016.py`
+# runs one module; MUTANTS_ARGS passes more options (e.g. --jobs 2 --budget-minutes 60, --rerun-survivors).
+mutants: $(VENV)/.installed-test
+	$(BIN)/python mutation/run.py run $(if $(MODULE),--module $(MODULE)) $(MUTANTS_ARGS)
+
+mutants-report: $(VENV)/.installed-test
+	$(BIN)/python mutation/run.py report
 
 bench: $(VENV)/.installed
 	$(BIN)/aan bench

@@ -115,42 +115,74 @@ def _strict_json(text):
 HAN_TRIAL_KEYS = {"cartesian_error_mean", "cartesian_rms", "energy", "r_tangential", "r_vertical", "L", "gamma", "eta"}
 
 
-def _check_han_trials(trials, n):
-    assert len(trials) == n
-    for t in trials:
-        assert HAN_TRIAL_KEYS <= set(t)
+def _in_process(sid, **overrides):
+    """The same scenario and settings run in this process: (result, per-trial metrics)."""
+    from aan.scenarios import get
+
+    sc = get(sid)
+    run, = sc.runs(overrides)
+    res = run.execute()
+    return res, sc.trial_metrics(res)
+
+
+def _check_han_trials(trials, expected):
+    """The JSON's per-operation rows are the library's metrics of the same run (deterministic: to the bit)."""
+    assert len(trials) == len(expected)
+    for t, e in zip(trials, expected):
+        assert HAN_TRIAL_KEYS <= set(t) and t["status"] == "ok"
         assert len(t["L"]) == 2
         for k in HAN_TRIAL_KEYS - {"L"}:
             assert isinstance(t[k], float) and math.isfinite(t[k])
-        assert t["cartesian_rms"] >= t["cartesian_error_mean"] > 0 and t["energy"] > 0
+        for k in HAN_TRIAL_KEYS:
+            assert t[k] == e[k], k
+        assert t["cartesian_error_mean"] > 0 and t["energy"] > 0
+        # the distance varies over a round trip, so its RMS exceeds its mean by far more than rounding (Jensen)
+        assert t["cartesian_rms"] > 1.01 * t["cartesian_error_mean"]
 
 
 def test_han_case1_json_contract():
     r = _run("run", "han2023/case1", "--json", "--set", "operations=2")
     assert r.exit_code == 0, r.output
     d = _strict_json(r.stdout)
-    _check_han_trials(d["trials"], 2)
+    _, expected = _in_process("han2023/case1", operations=2)
+    _check_han_trials(d["trials"], expected)
+    assert d["trials"][1]["cartesian_error_mean"] < d["trials"][0]["cartesian_error_mean"]  # learning from op. 2
     assert "subjects" not in d  # only the subjects scenario adds per-subject statistics
 
 
 def test_han_subjects_json_has_per_subject_statistics():
+    """Per-subject statistics: those of the same run in process, and subject 1's recomputed with scipy from the
+    per-operation rows of the same JSON object (one-way ANOVA and Tukey HSD, first 4 vs last 4 operations)."""
+    from scipy.stats import f_oneway, tukey_hsd
+
+    from aan.scenarios.han2023 import subject_statistics
+
     r = _run("run", "han2023/subjects", "--json", "--set", "operations=8")
     assert r.exit_code == 0, r.output
     d = _strict_json(r.stdout)
-    _check_han_trials(d["trials"], 8)  # subject 1's operations, as for the cases
+    res, expected = _in_process("han2023/subjects", operations=8)
+    _check_han_trials(d["trials"], expected)  # subject 1's operations, as for the cases
     subjects = d["subjects"]
     assert [s["subject"] for s in subjects] == list(range(1, 9))
-    for s in subjects:
+    stats = subject_statistics(res)
+    for s, e in zip(subjects, stats):
         for name in ("error", "effort"):
-            for stat in ("first4", "last4"):
-                assert math.isfinite(s[f"{name}_{stat}"]) and s[f"{name}_{stat}"] > 0
-            for test in ("anova", "tukey"):
-                assert 0.0 <= s[f"{name}_p_{test}"] <= 1.0
-        assert s["diverged"] is False and s["holds"] == 0
+            for stat in ("first4", "last4", "p_anova", "p_tukey"):
+                key = f"{name}_{stat}"
+                assert math.isfinite(s[key]) and s[key] == e[key], key
+        assert s["diverged"] is False and s["holds"] == 0 and s["status"] == "ok"
+    assert d["subjects_excluded"] == 0
     # subject 1's statistics are those of its trials in the same object
-    e = [t["cartesian_error_mean"] for t in d["trials"]]
-    assert subjects[0]["error_first4"] == pytest.approx(sum(e[:4]) / 4, rel=1e-12)
-    assert subjects[0]["error_last4"] == pytest.approx(sum(e[-4:]) / 4, rel=1e-12)
+    for name, key in (("error", "cartesian_error_mean"), ("effort", "energy")):
+        x = [t[key] for t in d["trials"]]
+        first, last = x[:4], x[-4:]
+        s1 = subjects[0]
+        assert s1[f"{name}_first4"] == pytest.approx(sum(first) / 4, rel=1e-12)
+        assert s1[f"{name}_last4"] == pytest.approx(sum(last) / 4, rel=1e-12)
+        assert s1[f"{name}_p_anova"] == pytest.approx(f_oneway(first, last).pvalue, rel=1e-10)
+        assert s1[f"{name}_p_tukey"] == pytest.approx(tukey_hsd(first, last).pvalue[0, 1], rel=1e-10)
+    # the subjects differ: a statistic of the wrong subject would not pass
+    assert len({s["error_p_anova"] for s in subjects}) == 8
 
 
 def test_han_text_output_prints_the_han_metrics():

@@ -54,7 +54,7 @@ def test_tau_gain_formula():
 @pytest.fixture(scope="module")
 def case1():
     sc = get("han2023/case1")
-    run, = sc.runs({"operations": 12, "record_every": 0})
+    run, = sc.runs({"operations": 12, "record_every": 1})  # every sample: the metrics' oracle reads the traces
     res = run.execute()
     return run, res, sc.trial_metrics(res)
 
@@ -71,13 +71,69 @@ def test_case1_error_falls_L_rises_gamma_falls(case1):
     assert all(lo - 1e-12 <= r["L"][0] <= hi + 1e-12 for r in m)
 
 
+def _fk(q):
+    """Planar forward kinematics of the Han arm's handle (link lengths of HAN_LINKS)."""
+    l1, l2 = HAN_LINKS.l1, HAN_LINKS.l2
+    a, b = q[..., 0], q[..., 0] + q[..., 1]
+    return np.stack([l1 * np.cos(a) + l2 * np.cos(b), l1 * np.sin(a) + l2 * np.sin(b)], axis=-1)
+
+
 def test_case1_metrics_are_the_definitions(case1):
-    """Energy is ∫(u₁² + u₂²)dt and the RMS is at least the mean distance (Jensen)."""
+    """Each reported number of an operation against an independent recomputation from its recorded traces.
+
+    * eq. (52): the time mean of ‖p(q) − p(q_d)‖ (kinematics typed here, q_d from the reference), and its RMS;
+    * eq. (53): ∫(u₁² + u₂²) dt by the trapezoidal rule on the recorded commands. The engine's statistic is the
+      mean over the N + 1 grid samples times T, which is exactly N/(N+1) · (trapezoid + (T/N)(f₀ + f_N)/2)
+      (both ends weighted in full): matched to 1e-9, and to the plain trapezoid within its O(1/N) bias;
+    * eqs. (24)–(27): F = J(q)^{-T} τ_h projected on the direction of the reference's Cartesian velocity (the
+      last one kept where it vanishes, none at an operation's start); r_i = mean F_∥, r_i^vertical = mean |F_⊥|
+      (Case I reads eq. (27) with |·|);
+    * the factors reported for operation i are the ones the adapter used for operation i + 1.
+    """
+    from aan.trajectories import planar_jacobian
+
     run, res, m = case1
-    T = run.options.trial_period
+    assert res.meta["vertical"] == "abs"
+    T, N = run.options.trial_period, run.options.steps_per_trial
+    t = res.time
+    assert len(t) == N + 1 and t[-1] == pytest.approx(T)
+    ref = run.reference
+    q_d = ref.joint(t)[0]
+    v = ref.cartesian(t)[1]
+    direction = np.zeros_like(v)
+    last = np.zeros(2)
+    for k, vk in enumerate(v):
+        n = np.linalg.norm(vk)
+        if n > 1e-9:
+            last = vk / n
+        direction[k] = last
+    assert np.all(direction[0] == 0.0)  # the reference starts at rest: no direction yet
     for i, r in enumerate(m):
-        assert r["energy"] == pytest.approx(res.summaries[i].get("mean", "u_sq")[0, 0] * T)
-        assert r["cartesian_rms"] >= r["cartesian_error_mean"]
+        assert r["status"] == "ok"
+        q = np.c_[res.signal("q1", i), res.signal("q2", i)]
+        err = np.linalg.norm(_fk(q) - _fk(q_d), axis=1)
+        assert r["cartesian_error_mean"] == pytest.approx(err.mean(), rel=1e-9)
+        assert r["cartesian_rms"] == pytest.approx(np.sqrt(np.mean(err ** 2)), rel=1e-9)
+        u = np.c_[res.signal("u1", i), res.signal("u2", i)]
+        usq = np.sum(u * u, axis=1)
+        trap = np.trapezoid(usq, t)
+        assert r["energy"] == pytest.approx(N / (N + 1) * (trap + T / N * (usq[0] + usq[-1]) / 2), rel=1e-9)
+        assert r["energy"] == pytest.approx(trap, rel=2.0 / N)
+        tau = np.c_[res.signal("tau_h1", i), res.signal("tau_h2", i)]
+        J = planar_jacobian(q, HAN_LINKS.l1, HAN_LINKS.l2)
+        F = np.linalg.solve(np.swapaxes(J, -1, -2), tau[..., None])[..., 0]
+        F_par = np.sum(F * direction, axis=1)
+        F_perp = -F[:, 0] * direction[:, 1] + F[:, 1] * direction[:, 0]
+        scale = np.abs(F).max()
+        assert r["r_tangential"] == pytest.approx(F_par.mean(), rel=1e-9, abs=1e-9 * scale)
+        assert r["r_vertical"] == pytest.approx(np.abs(F_perp).mean(), rel=1e-9, abs=1e-9 * scale)
+        if i + 1 < len(m):
+            nxt = res.records[i + 1]
+            assert r["r_vertical"] == nxt["r_vertical_prev"][0]
+            assert r["r_tangential"] == nxt["r_tangential_prev"][0]
+    # the readings differ enough for the checks above to tell them apart (|F_⊥| vs F_⊥, mean vs RMS)
+    assert np.abs(F_perp).mean() > 2 * abs(F_perp.mean()) + 0.1
+    assert np.sqrt(np.mean(err ** 2)) > 1.01 * err.mean()
 
 
 def _run(sid, **overrides):
@@ -131,27 +187,64 @@ def _setpoint_run(arm, L, T=3.0, dq0=(0.05, -0.04), record_every=1):
 
 
 def test_linearized_eigenvalue_matches_the_simulated_decay_rate():
-    """Around a set-point the loop is at rest; a small deviation decays at the rate of the slowest mode."""
-    from aan.sim.linearize import closed_loop_rhs, max_real_eigenvalue
+    """Around a set-point the loop is at rest; a small deviation evolves as the linearized loop says.
+
+    Oracle: f = the closed loop composed from the same kernels (aan.sim.linearize), A = ∂f/∂x at the
+    equilibrium x_eq. Variation of constants gives, exactly,
+
+        x(t) − x_eq = e^{At} x₀ + ∫₀ᵗ e^{A(t−s)} N(x(s)) ds,    N(x) = f(x_eq + x) − A x = O(‖x‖²).
+
+    Tolerances, for ‖x₀‖ = 2e-4 (q and θ of both joints displaced by ±1e-4 rad):
+
+    * sample by sample, ‖x(t) − x_eq − e^{At}x₀‖ ≤ 1e-3 ‖x₀‖: what remains is the second-order term, of order
+      ‖x₀‖² (measured 1.2e-4 ‖x₀‖ = 0.6 ‖x₀‖²); a first-order discrepancy (a wrong integrator stage, a loop the
+      engine composes differently) is ~1e-2 ‖x₀‖ and more;
+    * that remainder is the integral above, evaluated by the trapezoidal rule on the recorded path
+      (Φ = e^{AΔt}), to 5 % of its size: the quadrature of the fastest mode (|λ| ≈ 58 1/s, N doubles its
+      frequency) at Δt = 1 ms errs by ~(ωΔt)²/12 ≈ 0.2 % per period (measured 0.7 % in all), RK4 by ~(|λ|Δt)⁴;
+    * the slowest mode's coordinate y = wᵀ(x − x_eq) (wᵀA = λwᵀ) decays at Re λ and turns at
+      Im λ: the fitted rates match to 1e-3 (the second-order part of y is ~1e-4 of it; measured 1e-6).
+    """
+    from scipy.linalg import expm
+
+    from aan.sim.linearize import closed_loop_rhs, jacobian, max_real_eigenvalue
     from aan.trajectories import Setpoint
 
     arm = SEAArm2(HAN_LINKS, SEAParams(k_fast=3.0))
     res, q_goal, ctrl = _setpoint_run(arm, L=1.0, T=6.0, dq0=(1e-4, -1e-4))
-    pc = ctrl.base_params()
-    f = closed_loop_rhs(arm, ConstantTorque([0.0, 0.0]), Setpoint(q_goal), ctrl, pc)
+    f = closed_loop_rhs(arm, ConstantTorque([0.0, 0.0]), Setpoint(q_goal), ctrl, ctrl.base_params())
     x_eq = np.r_[q_goal, 0.0, 0.0, q_goal, 0.0, 0.0]
+    assert np.abs(f(0.0, x_eq)).max() < 1e-12  # an equilibrium
     lam = max_real_eigenvalue(f, 0.0, x_eq)
     assert lam < 0
+    A = jacobian(f, 0.0, x_eq)
     t = res.time
-    dev = np.sqrt(sum((res.signal(n, 0) - x_eq[k]) ** 2 for k, n in enumerate(arm.state_names)))
-    # envelope decay rate from the peaks of log(deviation) over the later part of the run
-    sel = (t > 2.0) & (t < 5.5)
-    logd = np.log(dev[sel])
-    tt = t[sel]
-    peaks = [i for i in range(1, len(logd) - 1) if logd[i] >= logd[i - 1] and logd[i] >= logd[i + 1]]
-    idx = np.array(peaks) if len(peaks) >= 3 else np.arange(len(logd))
-    slope = np.polyfit(tt[idx], logd[idx], 1)[0]
-    assert slope == pytest.approx(lam, rel=0.2)
+    dt = t[1] - t[0]
+    X = np.stack([res.signal(n, 0) for n in arm.state_names], axis=1) - x_eq
+    x0 = X[0]
+    n0 = np.linalg.norm(x0)
+    assert n0 == pytest.approx(2e-4)
+    Phi = expm(A * dt)
+    X_lin = np.empty_like(X)  # e^{A t_k} x₀ = Φ^k x₀
+    X_lin[0] = x0
+    for k in range(len(t) - 1):
+        X_lin[k + 1] = Phi @ X_lin[k]
+    resid = X - X_lin
+    assert np.linalg.norm(resid, axis=1).max() <= 1e-3 * n0
+    # the remainder is the nonlinear one: variation of constants on the recorded path
+    Nx = np.array([f(0.0, x_eq + x) - A @ x for x in X])
+    delta = np.zeros_like(X)
+    for k in range(len(t) - 1):
+        delta[k + 1] = Phi @ (delta[k] + 0.5 * dt * Nx[k]) + 0.5 * dt * Nx[k + 1]
+    assert np.linalg.norm(resid - delta, axis=1).max() <= 0.05 * np.linalg.norm(resid, axis=1).max()
+    # the slowest mode decays at Re λ and turns at Im λ
+    ev, W = np.linalg.eig(A.T)
+    i = int(np.argmax(ev.real))
+    assert ev[i].real == pytest.approx(lam, rel=1e-12)
+    y = X @ W[:, i]
+    sel = t < 5.5
+    assert np.polyfit(t[sel], np.log(np.abs(y[sel])), 1)[0] == pytest.approx(lam, rel=1e-3)
+    assert np.polyfit(t[sel], np.unwrap(np.angle(y[sel])), 1)[0] == pytest.approx(ev[i].imag, rel=1e-3)
 
 
 def test_sea_loop_approaches_the_reduced_model_as_k_over_J_grows():
@@ -202,10 +295,26 @@ def test_subjects_are_stable_and_the_passive_ones_improve():
     assert all(not r["diverged"] and r["holds"] == 0 for r in rows)
     for r in rows[:4]:  # passive, braced: the error falls and the robot works harder (the paper's Subjects 1–4)
         assert r["error_last4"] < r["error_first4"] and r["effort_last4"] > r["effort_first4"]
-    for r in rows:
-        assert 0.0 <= r["error_p_anova"] <= 1.0 and 0.0 <= r["effort_p_tukey"] <= 1.0
-    # two groups: one-way ANOVA and Tukey's HSD give the same p-value
-    assert all(r["error_p_anova"] == pytest.approx(r["error_p_tukey"], rel=1e-6) for r in rows)
+    # the statistics of each subject from its own per-operation values (first 4 vs last 4 operations)
+    from scipy.stats import f_oneway, tukey_hsd
+
+    from aan.metrics import han_trial_metrics
+
+    for b, r in enumerate(rows):
+        assert r["subject"] == b + 1 and r["status"] == "ok"
+        mb = han_trial_metrics(res, robot=b)
+        for name, key in (("error", "cartesian_error_mean"), ("effort", "energy")):
+            x = np.array([row[key] for row in mb])
+            first, last = x[:4], x[-4:]
+            assert r[f"{name}_first4"] == pytest.approx(first.mean(), rel=1e-12)
+            assert r[f"{name}_last4"] == pytest.approx(last.mean(), rel=1e-12)
+            assert r[f"{name}_p_anova"] == pytest.approx(f_oneway(first, last).pvalue, rel=1e-10, abs=1e-300)
+            assert r[f"{name}_p_tukey"] == pytest.approx(tukey_hsd(first, last).pvalue[0, 1], rel=1e-10, abs=1e-300)
+            # two groups: one-way ANOVA and Tukey's HSD give the same p-value
+            assert r[f"{name}_p_anova"] == pytest.approx(r[f"{name}_p_tukey"], rel=1e-6)
+    # the subjects differ (a statistic of the wrong subject or quantity would not pass the checks above)
+    assert len({round(r["error_p_anova"], 12) for r in rows}) == len(rows)
+    assert len({round(r["effort_first4"], 9) for r in rows}) == len(rows)
 
 
 def test_no_human_epsilon_decays_as_the_reduced_model_lyapunov_rate():

@@ -2,11 +2,17 @@
 
 Oracles: the settings' own declared types and ranges; bit-identical reruns; the
 closed-form means of the §3.2 torque profile (continuous: 0.5 + 1.25 f;
-sampled every 0.05 s including both ends: 0.5 + 2.5 f · 100/201) and the
-numbers printed in Cao 2021 §3.2.
+sampled every 0.05 s including both ends: 0.5 + 2.5 f · 100/201); the
+numbers printed in Cao 2021 §3 (read from the paper's text where it is at hand),
+at the tolerances of the reproduction report (docs/reproduction.md); and each run's
+own recorded time series, which its per-trial summaries must reduce exactly.
 """
 
 from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -98,44 +104,187 @@ def test_unknown_scenario_and_duplicate_registration():
         register(Scenario(id=sc.id, version=1, title="x", paper="x", settings={}, build=lambda v: [], primary="x"))
 
 
-def test_expected_values_are_the_papers():
-    """The values stored beside the scenarios are the ones printed in Cao 2021 §3."""
-    v31 = scenarios.get("cao2021/3.1").expected["values"]
-    assert [e[0] for e in v31["w=0.4"]["cao"]["error_end"]] == [1.513, 1.072, 0.896, 0.798]
-    assert [e[0] for e in v31["w=0.6"]["cao"]["error_end"]] == [1.723, 1.231, 1.034, 0.924]
-    assert v31["w=0.4"]["cao"]["stiffness_mean_last"] == [[13.048, 0.155], [0.155, 0.956]]
-    v32 = scenarios.get("cao2021/3.2").expected["values"]["printed profile (offset 1)"]["cao"]
-    assert [m[0] for m in v32["interaction_mean"]] == [2.988, 4.231, 5.475, 6.719]
-    v34 = scenarios.get("cao2021/3.4").expected["values"]["law as written"]
-    assert [e[0] for e in v34["cao"]["error_end"]] == [1.513, 1.666, 1.348, 1.131]
-    assert v34["mann"]["stiffness_mean_last"] == [[12.501, 0], [0, 12.501]]
+PAPERS = Path(os.environ.get("AAN_PAPERS", "/work/shared/papers"))
+CAO_TEXT = PAPERS / "cao2021_iterative_aan_interaction_factor.txt"
+
+
+def _cao_values():
+    """Every number stored beside the Cao scenarios: (where, kind, value) with kind "vectors" (per-trial
+    2-vectors, e.g. error_end) or "matrix" (stiffness_mean_last, flattened)."""
+    out = []
+    for sid in ("cao2021/3.1", "cao2021/3.2", "cao2021/3.3", "cao2021/3.4"):
+        for variant, runs in scenarios.get(sid).expected["values"].items():
+            for run, values in runs.items():
+                for key, v in values.items():
+                    where = f"{sid}:{variant}:{run}:{key}"
+                    if key == "stiffness_mean_last":
+                        out.append((where, "matrix", tuple(np.ravel(v).tolist())))
+                    else:
+                        out.append((where, "vectors", [tuple(x) for x in v]))
+    return out
+
+
+def test_stored_constants_are_the_papers_printed_numbers():
+    """The values stored beside the scenarios are the ones printed in Cao 2021 §3: each per-trial list is a run
+    of consecutive ``$[a, b]^T$`` vectors of the paper's text, each matrix one of its printed matrices."""
+    if not CAO_TEXT.is_file():
+        pytest.skip(f"the paper's text is not at {CAO_TEXT} (set AAN_PAPERS)")
+    text = CAO_TEXT.read_text(encoding="utf-8")
+    num = r"(-?\d+(?:\.\d+)?)"
+    vectors = [(float(a), float(b)) for a, b in re.findall(rf"\$\[{num}, {num}\]\^T\$", text)]
+    matrices = {tuple(map(float, m)) for m in re.findall(rf"\[{num}, {num}[;,] {num}[;,] {num}\]", text)}
+    assert len(vectors) == 32 and (13.048, 0.155, 0.155, 0.956) in matrices  # the parse found the section's numbers
+    values = _cao_values()
+    assert len(values) >= 15
+    for where, kind, v in values:
+        if kind == "matrix":
+            assert v in matrices, where
+        else:
+            n = len(v)
+            assert any(vectors[k:k + n] == v for k in range(len(vectors) - n + 1)), where
+
+
+def _metrics(scenario_results, sid, variant):
+    """{run: per-trial metrics} of a Cao variant with the paper's settings (4 trials of T = 10 s; the same
+    memoised runs as the controller tests'), and the stored paper values of that variant."""
+    sc = scenarios.get(sid)
+    results = scenario_results(sid, sc.expected["variants"][variant])
+    return {name: sc.trial_metrics(res) for name, res in results.items()}, sc.expected["values"][variant]
+
+
+def _col(rows, key, j=0):
+    return np.array([r[key][j] for r in rows])
+
+
+def _K(rows, i, j):
+    return rows[-1]["stiffness_mean"][i][j]
+
+
+def test_expected_values_are_the_papers(scenario_results):
+    """The claims of the reproduction report's summary table that hold (docs/reproduction.md), re-run here with
+    the published settings: every number at the table's tolerance, every ordering and trend as stated.
+
+    The trials are not cut: the claims concern all four trials (and trial 4's stiffness), and a 4 × 10 s Cao run
+    costs ~40 ms once its kernel is compiled (the runs are the ones other tests of the session use).
+    """
+    # §3.1: s₁(T) per trial within ±0.001 at w = 0.4 and 0.6 (s₂(T) the paper's 0); trial-4 mean K₁₁, K₂₂ ±5 %
+    for variant in ("w=0.4", "w=0.6"):
+        m, e = _metrics(scenario_results, "cao2021/3.1", variant)
+        np.testing.assert_allclose([r["error_end"] for r in m["cao"]], e["cao"]["error_end"], rtol=0, atol=1e-3)
+    m4, e4 = _metrics(scenario_results, "cao2021/3.1", "w=0.4")
+    m6, _ = _metrics(scenario_results, "cao2021/3.1", "w=0.6")
+    for i in (0, 1):
+        assert _K(m4["cao"], i, i) == pytest.approx(e4["cao"]["stiffness_mean_last"][i][i], rel=0.05)
+    assert np.all(_col(m6["cao"], "error_end") > _col(m4["cao"], "error_end"))  # larger w, larger error
+
+    # §3.2: trial-mean τ_i within 1 % with the paper's means (offset 2); s₁(T) falls in trial 2, then rises
+    m, e = _metrics(scenario_results, "cao2021/3.2", "paper's means (offset 2)")
+    np.testing.assert_allclose(_col(m["cao"], "interaction_mean"), np.array(e["cao"]["interaction_mean"])[:, 0],
+                               rtol=0.01)
+    for variant in ("printed profile (offset 1)", "paper's means (offset 2)"):
+        s1 = _col(_metrics(scenario_results, "cao2021/3.2", variant)[0]["cao"], "error_end")
+        assert s1[1] < s1[0] and s1[2] > s1[1] and s1[3] > s1[2], variant
+
+    # §3.3: without the observer the run is §3.1's (±0.001 of the paper); the observer lowers s₁(T) in every
+    # trial and the trial-4 mean K₁₁
+    m, e = _metrics(scenario_results, "cao2021/3.3", "default")
+    np.testing.assert_allclose([r["error_end"] for r in m["no_observer"]], e["no_observer"]["error_end"], rtol=0,
+                               atol=1e-3)
+    assert np.all(_col(m["observer"], "error_end") < _col(m["no_observer"], "error_end"))
+    assert _K(m["observer"], 0, 0) < _K(m["no_observer"], 0, 0)
+
+    # §3.4: the published computation (q₁ at the trial end) gives the paper's s₁(T) per trial within ±0.001, the
+    # law as written its first trial; with either, the proposed controller ends more compliant than mAAN
+    m, e = _metrics(scenario_results, "cao2021/3.4", "published computation (q1 at trial end)")
+    np.testing.assert_allclose(_col(m["cao"], "error_end"), np.array(e["cao"]["error_end"])[:, 0], rtol=0, atol=1e-3)
+    for variant in ("law as written", "published computation (q1 at trial end)"):
+        m, e = _metrics(scenario_results, "cao2021/3.4", variant)
+        assert m["cao"][0]["error_end"][0] == pytest.approx(e["cao"]["error_end"][0][0], abs=1e-3)
+        for i in (0, 1):
+            assert _K(m["cao"], i, i) < _K(m["mann"], i, i), variant
 
 
 # ---------------------------------------------------------------------------
 # running
 # ---------------------------------------------------------------------------
+#: short runs with every sample recorded; Cao keeps the paper's T = 10 s (s(T) is then the paper's number; a run
+#: of 2 × 10 s costs ~20 ms once compiled)
+RUN_FAST = {sid: ({"trials": 2} if sid.startswith("cao") else FAST[sid]) | {"record_every": 1} for sid in IDS}
+#: (scenario, variant, run) whose s₁(T) the report finds within ±0.001 of the paper, and in which trials
+CAO_HOLDS = {("cao2021/3.1", "w=0.4", "cao"): 2, ("cao2021/3.1", "w=0.6", "cao"): 2,
+             ("cao2021/3.3", "default", "no_observer"): 2, ("cao2021/3.4", "law as written", "cao"): 1,
+             ("cao2021/3.4", "published computation (q1 at trial end)", "cao"): 2}
+
+
 def _variants():
     out = []
     for sid in IDS:
         for name, overrides in scenarios.get(sid).expected["variants"].items():
-            out.append(pytest.param(sid, overrides, id=f"{sid}:{name}"))
+            out.append(pytest.param(sid, name, overrides, id=f"{sid}:{name}"))
     return out
 
 
-@pytest.mark.parametrize("sid, overrides", _variants())
-def test_every_scenario_runs_finite(scenario_results, sid, overrides):
-    results = scenario_results(sid, {**overrides, **FAST[sid]})
+def _check_scenario_number(sid, variant, name, res, rows, expected):
+    """One number per scenario that a wrong answer would move (cheap: the run's own first two trials)."""
+    if sid.startswith("cao"):
+        s1 = [r["error_end"][0] for r in rows]
+        held = CAO_HOLDS.get((sid, variant, name))
+        if held:
+            paper = [e[0] for e in expected[variant][name]["error_end"][:held]]
+            np.testing.assert_allclose(s1[:held], paper, rtol=0, atol=1e-3, err_msg=name)
+        elif name == "observer":
+            assert s1[0] < 0.01 and s1[1] < s1[0]  # the estimate cancels the patient's torque
+        else:
+            assert s1[1] < s1[0], name  # §3.2 (τ below τ* in trial 1) and mAAN: the error falls in trial 2
+    elif sid.startswith("han"):
+        # learning starts in operation 2: the Cartesian error falls, for every subject of a cohort
+        from aan.metrics import han_trial_metrics
+
+        for b in range(res.batch_size):
+            e = [r["cartesian_error_mean"] for r in han_trial_metrics(res, robot=b)]
+            assert e[1] < 0.95 * e[0], (name, b)
+    else:
+        # Xu: the proposed controller keeps mean |q − q_d| within e* at both joints
+        if name.startswith("proposed"):
+            e_star = res.meta["e_star"]
+            assert all(e <= e_star for r in rows for e in r["error_mean"]), name
+
+
+@pytest.mark.parametrize("sid, variant, overrides", _variants())
+def test_every_scenario_runs_finite(sid, variant, overrides):
+    """Every variant runs (2 trials) with every trial ``ok``; its per-trial summaries are the reductions of its
+    recorded time series (every step recorded: mean and RMS over the N + 1 grid samples, final = last sample);
+    and one scenario-specific number holds (Cao: s₁(T) within ±0.001 of the paper where the report finds it so;
+    Han: the error falls once learning starts; Xu: e* holds)."""
+    from dataclasses import replace
+
     sc = scenarios.get(sid)
-    for name, res in results.items():
+    runs = sc.runs({**overrides, **RUN_FAST[sid]})
+    for run in runs:
+        run.options = replace(run.options, record_trials="all")  # a cohort's too (its scenario keeps none)
+        res = run.execute()
+        name = run.name
+        assert res.meta["run"] == name
         assert res.n_trials == 2
         assert not res.diverged.any(), name
+        assert (res.status == 0).all(), (name, res.status)
         for s in res.summaries:
             for table in (s.mean, s.rms, s.final, s.x_end):
                 assert np.isfinite(table).all(), name
         assert np.isfinite(res.traces).all()
-        for row in sc.trial_metrics(res):
+        rows = sc.trial_metrics(res)
+        assert [r["status"] for r in rows] == ["ok"] * 2, name
+        for row in rows:
             assert all(np.isfinite(v).all() for v in row.values() if isinstance(v, (float, list))), row
-        assert res.meta["run"] == name
+        N = run.options.steps_per_trial
+        assert res.trace_trials == (0, 1) and res.traces.shape[2] == N + 1 == len(res.time)
+        for k, i in enumerate(res.trace_trials):
+            tr, s = res.traces[k], res.summaries[i]  # (B, N + 1, signals), (B, signals)
+            tol = dict(rtol=1e-12, atol=1e-12 * np.abs(tr).max())
+            np.testing.assert_allclose(s.mean, tr.mean(axis=1), **tol, err_msg=f"{name}: mean")
+            np.testing.assert_allclose(s.rms, np.sqrt(np.mean(tr ** 2, axis=1)), **tol, err_msg=f"{name}: rms")
+            np.testing.assert_array_equal(s.final, tr[:, -1], err_msg=f"{name}: final")
+        _check_scenario_number(sid, variant, name, res, rows, sc.expected.get("values", {}))
 
 
 @pytest.mark.parametrize("sid", ["cao2021/3.3", "cao2021/3.4"])

@@ -17,15 +17,46 @@ def execute(sid, **overrides):
 
 @pytest.fixture(scope="module")
 def subject1():
-    return execute("xu2023/subject1", participation="[0.5, 0.5]", cycles=2)
+    # every sample recorded: the metrics' oracle below re-evaluates them from the traces
+    return execute("xu2023/subject1", participation="[0.5, 0.5]", cycles=2, record_every=1)
 
 
 def test_subject_run_is_stable_and_tracks_within_e_star(subject1):
+    """The per-task metrics against an independent evaluation of the recorded traces.
+
+    * EPUD, eq. (24): Σ_j |τ_h(t_j) Φ(t_j)| / Σ_j |Φ(t_j)| per joint, Φ = q_d − q_d* the deformation, from the
+      recorded subject torque τ_h and deformation Φ over every step: matched to 1e-9 (summation order only);
+    * DSJ, eq. (23): :func:`aan.metrics.xu.dimensionless_squared_jerk` of the recorded *desired* trajectory q_d
+      (q_d = q_d* + Φ, checked against the reference here), at the recorded sample spacing;
+    * mean |q − q_d| ≤ e* at both joints, recomputed from the recorded q and q_d.
+    """
+    from aan.metrics.xu import dimensionless_squared_jerk
+
     run, res, metrics = subject1[0]
     assert not res.diverged.any() and res.counters.sum() == 0
-    for m in metrics:
-        assert all(e <= run.meta["e_star"] for e in m["error_mean"])
-        assert all(np.isfinite(m["dsj"])) and all(np.isfinite(m["epud"]))
+    assert run.options.record_every == 1 and len(res.time) == run.options.steps_per_trial + 1
+    t = res.time
+    q_ref = run.reference.joint(t)[0].T  # q_d*, (joints, samples)
+    for i, m in enumerate(metrics):
+        assert m["status"] == "ok"
+        tau = np.stack([res.signal(f"tau_h{j}", i) for j in (1, 2)])
+        phi = np.stack([res.signal(f"phi{j}", i) for j in (1, 2)])
+        qd = np.stack([res.signal(f"qd_des{j}", i) for j in (1, 2)])
+        q = np.stack([res.signal(f"q{j}", i) for j in (1, 2)])
+        np.testing.assert_allclose(qd - phi, q_ref, rtol=0, atol=1e-12)  # q_d = q_d* + Φ
+        assert np.all(np.abs(phi).sum(axis=1) > 0)  # the task was deformed at both joints: EPUD is a ratio
+        epud = np.abs(tau * phi).sum(axis=1) / np.abs(phi).sum(axis=1)
+        np.testing.assert_allclose(m["epud"], epud, rtol=1e-9)
+        # EPUD is not a plain mean of |τ_h| (it weights by the deformation): the check can tell them apart
+        assert np.all(np.abs(epud - np.abs(tau).mean(axis=1)) > 0.01 * epud)
+        dsj = dimensionless_squared_jerk(qd, res.options.dt * res.options.record_every)
+        np.testing.assert_allclose(m["dsj"], dsj, rtol=1e-12)
+        # the desired trajectory's DSJ, not the reference's or the measured one's
+        for other in (q_ref, q):
+            assert np.all(np.abs(dimensionless_squared_jerk(other, res.options.dt) / dsj - 1) > 1e-3)
+        err = np.abs(q - qd).mean(axis=1)
+        np.testing.assert_allclose(m["error_mean"], err, rtol=1e-9)
+        assert np.all(err <= run.meta["e_star"])
 
 
 def test_emg_estimate_follows_the_subjects_torque(subject1):
