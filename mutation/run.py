@@ -459,9 +459,11 @@ def run_module(m: Module, settings: dict, tree: Path, log, reinit: bool, rerun_s
         write_meta(m, meta)
     # the filter may have grown since the session was made
     filter_not_run(db, REPO / m.path)
+    deferred = []
     if rerun_survivors:
-        n = clear_survivors(m)
-        log(f"{m.path}: {n} survivors (those not judged equivalent) will run again")
+        again = clear_survivors(m)
+        log(f"{m.path}: {len(again)} survivors (those not judged equivalent) will run again, nothing else")
+        deferred = defer_pending(m, keep=set(again))
     to = stage_timeouts(settings, meta)
     cfg.write_text(cosmic_ray_config(m, settings, sum(to.values()) + 60))
     # the stage timeouts travel to the test command through the environment
@@ -470,6 +472,8 @@ def run_module(m: Module, settings: dict, tree: Path, log, reinit: bool, rerun_s
     log(f"{m.path}: {pending} mutants to run (strategy {m.numba}, stage timeouts "
         f"{ {k: round(v) for k, v in to.items()} } s)")
     if pending == 0:
+        if deferred:
+            undefer(m)
         return
     t0 = time.monotonic()
     (tree / STOPFILE).unlink(missing_ok=True)
@@ -484,6 +488,8 @@ def run_module(m: Module, settings: dict, tree: Path, log, reinit: bool, rerun_s
         stop_tree(tree, proc, log, graceful=False)
         raise
     finally:
+        if deferred:
+            undefer(m)
         meta = read_meta(m)
         meta["exec_seconds"] = round(meta.get("exec_seconds", 0.0) + time.monotonic() - t0, 1)
         write_meta(m, meta)
@@ -497,7 +503,33 @@ def count_pending(db: Path) -> int:
         return w.num_work_items - w.num_results
 
 
-def clear_survivors(m: Module) -> int:
+DEFERRED = "deferred: not run in a --rerun-survivors run"
+
+
+def defer_pending(m: Module, keep: set[str]) -> list[str]:
+    """Mark the pending mutants outside ``keep`` skipped for now (see :func:`undefer`)."""
+    from cosmic_ray.work_db import WorkDB, use_db
+    from cosmic_ray.work_item import WorkerOutcome, WorkResult
+
+    out = []
+    with use_db(str(session_paths(m)[0]), mode=WorkDB.Mode.open) as db:
+        for item in db.pending_work_items:
+            if item.job_id not in keep:
+                db.set_result(item.job_id, WorkResult(worker_outcome=WorkerOutcome.SKIPPED, output=DEFERRED))
+                out.append(item.job_id)
+    return out
+
+
+def undefer(m: Module) -> None:
+    import sqlite3
+
+    con = sqlite3.connect(session_paths(m)[0])
+    with con:
+        con.execute("DELETE FROM work_results WHERE output = ?", (DEFERRED,))
+    con.close()
+
+
+def clear_survivors(m: Module) -> list[str]:
     """Forget the results of the survivors not judged equivalent, so that they run again."""
     import sqlite3
 
@@ -509,7 +541,7 @@ def clear_survivors(m: Module) -> int:
     with con:
         con.executemany("DELETE FROM work_results WHERE job_id = ?", [(j,) for j in again])
     con.close()
-    return len(again)
+    return again
 
 
 # ---------------------------------------------------------------------------------------------
@@ -550,7 +582,7 @@ def load_mutants(m: Module) -> list[Mutant]:
             r = results.get(item.job_id)
             mu = Mutant(item.job_id, str(mut.module_path), mut.start_pos[0], mut.start_pos[1],
                         mut.operator_name.removeprefix("core/"), mut.occurrence, "pending")
-            if r is not None:
+            if r is not None and (r.output or "") != DEFERRED:
                 output = r.output or ""
                 if r.worker_outcome.value == "skipped":
                     mu.outcome = "filtered-text" if output.startswith("filtered:") else "filtered-op"

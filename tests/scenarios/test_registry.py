@@ -255,11 +255,13 @@ def test_every_scenario_runs_finite(sid, variant, overrides):
     """Every variant runs (2 trials) with every trial ``ok``; its per-trial summaries are the reductions of its
     recorded time series (every step recorded: mean and RMS over the N + 1 grid samples, final = last sample);
     and one scenario-specific number holds (Cao: s₁(T) within ±0.001 of the paper where the report finds it so;
-    Han: the error falls once learning starts; Xu: e* holds)."""
+    Han: the error falls once learning starts; Xu: e* holds, and in Table 1 with the default and the exact model
+    the proposed controller's RMSE is below admittance's)."""
     from dataclasses import replace
 
     sc = scenarios.get(sid)
     runs = sc.runs({**overrides, **RUN_FAST[sid]})
+    rmse = {}
     for run in runs:
         run.options = replace(run.options, record_trials="all")  # a cohort's too (its scenario keeps none)
         res = run.execute()
@@ -285,6 +287,14 @@ def test_every_scenario_runs_finite(sid, variant, overrides):
             np.testing.assert_allclose(s.rms, np.sqrt(np.mean(tr ** 2, axis=1)), **tol, err_msg=f"{name}: rms")
             np.testing.assert_array_equal(s.final, tr[:, -1], err_msg=f"{name}: final")
         _check_scenario_number(sid, variant, name, res, rows, sc.expected.get("values", {}))
+        rmse[name] = np.array([r["rmse"] for r in rows]) if sid == "xu2023/table1" else None
+    if sid == "xu2023/table1" and variant in ("default", "exact model"):
+        # Table 1 as the report finds it with these models: the proposed controller tracks better than admittance
+        # (RMSE, eq. (25), both joints, every task of every subject)
+        pairs = [(n, n.replace("proposed", "admittance", 1)) for n in rmse if n.startswith("proposed")]
+        assert len(pairs) == 3
+        for p, a in pairs:
+            assert np.all(rmse[p] < rmse[a]), (p, rmse[p], rmse[a])
 
 
 @pytest.mark.parametrize("sid", ["cao2021/3.3", "cao2021/3.4"])
