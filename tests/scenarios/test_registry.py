@@ -104,7 +104,8 @@ def test_unknown_scenario_and_duplicate_registration():
         register(Scenario(id=sc.id, version=1, title="x", paper="x", settings={}, build=lambda v: [], primary="x"))
 
 
-PAPERS = Path(os.environ.get("AAN_PAPERS", "/work/shared/papers"))
+# the papers sit in shared/ beside the checkout (as for CI's fresh clone); AAN_PAPERS points elsewhere
+PAPERS = Path(os.environ.get("AAN_PAPERS", Path(__file__).resolve().parents[2].parent / "shared" / "papers"))
 CAO_TEXT = PAPERS / "cao2021_iterative_aan_interaction_factor.txt"
 
 

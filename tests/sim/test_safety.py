@@ -18,7 +18,7 @@ import pytest
 
 from aan._validate import ConfigError
 from aan.controllers import CaoController, FixedFactor
-from aan.controllers.cao2021 import O_C, O_WPREV, cao_law
+from aan.controllers.cao2021 import O_C, O_WPREV, SIGNALS, cao_law
 from aan.patients import ConstantTorque
 from aan.robots import Arm2
 from aan.robots.arm2 import dynamics as arm_dynamics
@@ -37,7 +37,7 @@ def fuzz_loop(PC, pm, ps, X, TAU, KP, dt, U, RAW, counters):
     nu = 2
     u = np.zeros(2)
     u_last = np.zeros(2)
-    sig = np.zeros(9)
+    sig = np.zeros(len(SIGNALS))  # the law writes every one of its signals
     pout = np.zeros(6)
     w = np.zeros(64)
     d = np.zeros(9)
