@@ -113,7 +113,7 @@ class SimulationResult:
                 "time": None if (ran_to_end and self.kernel_status[i, robot] == STATUS_OK) else n * dt}
 
     def summary_counts(self) -> dict[str, int]:
-        """Robots by their worst status over the run: ``{"robots", "ok", "diverged", ...}``."""
+        """Robots by the status of their first failure (``ok`` if none): ``{"robots", "ok", "diverged", ...}``."""
         st = self.status
         first = np.array([st[:, b][st[:, b] != ST_OK][0] if (st[:, b] != ST_OK).any() else ST_OK
                           for b in range(self.batch_size)], dtype=np.int64)
