@@ -111,3 +111,17 @@ def kernel_muscle_torques(pg, pm, q, qd, a, alpha):
         out[k, 0] = tau[0]
         out[k, 1] = tau[1]
     return out
+
+
+def held_direction(v):
+    """Unit vectors of the rows of ``v`` (N, 2), the last one held where |v| vanishes and zeros before the
+    first motion: the direction onto which Han 2023 eqs. (24)–(25) project the handle force (the oracle of
+    the Han metric tests, typed independently of the controller's kernel)."""
+    direction = np.zeros_like(v)
+    last = np.zeros(2)
+    for k, vk in enumerate(v):
+        n = np.linalg.norm(vk)
+        if n > 1e-9:
+            last = vk / n
+        direction[k] = last
+    return direction

@@ -23,6 +23,7 @@ from aan.patients import ConstantTorque, limb_loaded_links
 from aan.robots import HAN_LINKS, SEAArm2, SEAParams
 from aan.sim import SafetyConfig, SimOptions, simulate
 from aan.trajectories import RoundTripReaching, planar_jacobian
+from support import held_direction
 
 REF = RoundTripReaching()
 T = REF.period
@@ -58,13 +59,7 @@ def _oracle(res, i):
     J = planar_jacobian(q, HAN_LINKS.l1, HAN_LINKS.l2)
     F = np.linalg.solve(np.swapaxes(J, -1, -2), tau[..., None])[..., 0]
     v = REF.cartesian(t)[1]
-    direction = np.zeros_like(v)
-    last = np.zeros(2)
-    for k, vk in enumerate(v):
-        n = np.linalg.norm(vk)
-        if n > 1e-9:
-            last = vk / n
-        direction[k] = last
+    direction = held_direction(v)
     F_par = np.sum(F * direction, axis=1)
     F_perp = -F[:, 0] * direction[:, 1] + F[:, 1] * direction[:, 0]
     u = np.c_[res.signal("u1", i), res.signal("u2", i)]

@@ -11,6 +11,7 @@ from aan.patients import ConstantTorque, ImpedanceHuman, limb_loaded_links
 from aan.robots import HAN_LINKS, SEAArm2, SEAParams
 from aan.scenarios import get
 from aan.trajectories import RoundTripReaching
+from support import held_direction
 
 REF = RoundTripReaching()
 
@@ -100,13 +101,7 @@ def test_case1_metrics_are_the_definitions(case1):
     ref = run.reference
     q_d = ref.joint(t)[0]
     v = ref.cartesian(t)[1]
-    direction = np.zeros_like(v)
-    last = np.zeros(2)
-    for k, vk in enumerate(v):
-        n = np.linalg.norm(vk)
-        if n > 1e-9:
-            last = vk / n
-        direction[k] = last
+    direction = held_direction(v)
     assert np.all(direction[0] == 0.0)  # the reference starts at rest: no direction yet
     for i, r in enumerate(m):
         assert r["status"] == "ok"
