@@ -40,6 +40,7 @@ import ast
 import hashlib
 import json
 import os
+import random
 import re
 import shutil
 import signal
@@ -438,7 +439,7 @@ def stop_tree(tree: Path, proc: subprocess.Popen, log, graceful: bool) -> None:
 
 
 def run_module(m: Module, settings: dict, tree: Path, log, reinit: bool, rerun_survivors: bool,
-               deadline: float | None) -> None:
+               deadline: float | None, sample: int | None = None) -> None:
     db, cfg, _ = session_paths(m)
     meta = read_meta(m)
     src_sha = sha256([REPO / m.path])
@@ -464,6 +465,17 @@ def run_module(m: Module, settings: dict, tree: Path, log, reinit: bool, rerun_s
         again = clear_survivors(m)
         log(f"{m.path}: {len(again)} survivors (those not judged equivalent) will run again, nothing else")
         deferred = defer_pending(m, keep=set(again))
+    elif sample is not None:
+        done = sum(1 for mu in load_mutants(m) if mu.outcome in ("killed", "survived", "timeout", "error"))
+        pending_ids = sorted(mu.job_id for mu in load_mutants(m) if mu.outcome == "pending")
+        want = max(0, min(sample - done, len(pending_ids)))
+        # a seeded uniform sample of what is left, so a partly run module's score is that of a
+        # random sample whatever order cosmic-ray would take
+        keep = set(random.Random(f"aan-mutation:{m.path}").sample(pending_ids, want))
+        log(f"{m.path}: {done} run so far; sampling {want} more of {len(pending_ids)} pending (--sample {sample})")
+        if want == 0:
+            return
+        deferred = defer_pending(m, keep=keep)
     to = stage_timeouts(settings, meta)
     cfg.write_text(cosmic_ray_config(m, settings, sum(to.values()) + 60))
     # the stage timeouts travel to the test command through the environment
@@ -671,7 +683,7 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 def write_report(path: Path = REPORT) -> str:
     settings, mods = load_config()
     verdicts = load_verdicts()
-    rows, sections, stage_notes = [], [], []
+    rows, sections, stage_notes, strata = [], [], [], []
     tot = {k: 0 for k in ("candidates", "run", "killed", "survived", "timeout", "error", "equivalent", "pending")}
     for m in mods:
         mutants = load_mutants(m)
@@ -687,6 +699,8 @@ def write_report(path: Path = REPORT) -> str:
             continue
         for k in tot:
             tot[k] += c[k]
+        if c["score"] is not None:
+            strata.append((c["candidates"], c["score"], c["run"] - n_eq))
         score = f"{100 * c['score']:.1f} %" if c["score"] is not None else "–"
         if c["pending"] and c["score"] is not None:
             # cosmic-ray runs the pending mutants in random order: what ran is a random sample
@@ -731,6 +745,19 @@ def write_report(path: Path = REPORT) -> str:
                 f"{r} (lines {', '.join(sorted(set(ls), key=int))})" for r, ls in reasons.items()) + ".\n")
     denom = tot["run"] - tot["equivalent"]
     overall = (tot["killed"] + tot["timeout"] + tot["error"]) / denom if denom else None
+    # stratified estimate over every mutant of the modules run: each module's (sample) score
+    # weighted by its mutant count; variance with the finite-population correction
+    n_all = sum(N for N, _, _ in strata)
+    est = sum(N * q for N, q, _ in strata) / n_all if n_all else None
+    if est is not None:
+        var = sum((N / n_all) ** 2 * q * (1 - q) / n * max(0.0, 1 - n / N) for N, q, n in strata if n > 0)
+        half = 1.96 * var ** 0.5
+        est_line = (f"**Estimated score over all {n_all} mutants of the {len(strata)} modules run**: "
+                    f"**{100 * est:.1f} %** (95 % CI {100 * max(0.0, est - half):.1f}–{100 * min(1.0, est + half):.1f} %; "
+                    "each module's score weighted by its number of mutants, a stratified random sample; "
+                    f"{len(mods) - len(strata)} of {len(mods)} modules not run yet).")
+    else:
+        est_line = ""
     excl = settings.get("exclude_operators", [])
     text = "\n".join([
         "# Mutation testing",
@@ -763,6 +790,7 @@ def write_report(path: Path = REPORT) -> str:
         "session's pending mutants in random order, so a partly run module's score is that of a random",
         "sample (95 % Wilson interval given); the *all run* score pools every mutant run.",
         "",
+        *([est_line, ""] if est_line else []),
         *[f"* {n}" for n in stage_notes],
         *([""] if stage_notes else []),
         "## Operators",
@@ -818,6 +846,8 @@ def main(argv=None) -> int:
                    help="stop (resumably) after this long; no new module starts after it")
     r.add_argument("--reinit", action="store_true", help="start the sessions again from scratch")
     r.add_argument("--rerun-survivors", action="store_true", help="run the survivors not judged equivalent again (after new tests)")
+    r.add_argument("--sample", type=int, default=None,
+                   help="run each module only up to N mutants in all (a seeded random sample of the pending ones)")
     r.add_argument("--nice", type=int, default=10, help="niceness of the runs (a shared machine)")
     b = sub.add_parser("baseline", help="time a module's tests with and without the JIT")
     b.add_argument("--module", action="append", required=True)
@@ -890,7 +920,7 @@ def main(argv=None) -> int:
             # a fresh copy per module: cosmic-ray restores files, but a killed run may not have
             make_tree(tree)
             try:
-                run_module(m, settings, tree, log, args.reinit, args.rerun_survivors, deadline)
+                run_module(m, settings, tree, log, args.reinit, args.rerun_survivors, deadline, args.sample)
             except (SystemExit, subprocess.CalledProcessError) as exc:
                 log(f"{m.path}: not run: {exc}")
                 failed.append(m.path)
