@@ -15,13 +15,13 @@ from aan.sim import Adapter, Controller
 # A zero-torque controller, following the kernel ABI of aan.sim.kernel
 # ---------------------------------------------------------------------------
 @nb.njit(cache=False)
-def _zero_law(pc, t, x, oz, r, tau_meas, prof_prev, d, u, sig, prof_out, w):
+def _zero_law(pc, pst, t, trial, x, oz, r, tau_meas, prof_prev, d, u, sig, prof_out, w):
     u[0] = 0.0
     u[1] = 0.0
 
 
 @nb.njit(cache=False)
-def _zero_zdot(pc, x, oz, u, d, dx, w):
+def _zero_zdot(pc, pst, x, oz, u, d, dx, w):
     pass
 
 
@@ -39,14 +39,11 @@ class ZeroController(Controller):
     signal_names = ()
 
     def __init__(self, model: Arm2Params | None = None):
-        self.model = model if model is not None else Arm2Params()
+        self.model = model  # None: the robot's own parameters
 
     @property
     def kernels(self):
         return _zero_law, _zero_zdot
-
-    def model_packed(self):
-        return self.model.packed()
 
     def adapter(self, batch):
         return _ZeroAdapter(batch)

@@ -20,6 +20,7 @@ from hypothesis import given, settings, strategies as st
 from scipy.optimize import brentq
 
 import aan.scenarios as scenarios
+from aan.sim.layout import N_DYN
 from aan._validate import ConfigError
 from aan.controllers import CaoController, ErrorFactor, FixedFactor, TorqueFactor
 from aan.controllers import cao2021
@@ -180,7 +181,7 @@ def test_sigmoid_is_the_logistic_function_without_overflow():
 # the compiled law vs numpy
 # ---------------------------------------------------------------------------
 # Kernel ABI of a controller law (aan.sim.kernel docstring); one place to update if it changes.
-LAW_ARGS = ("pc", "t", "x", "oz", "r", "tau_meas", "kprev", "d", "u", "sig", "pout", "w")
+LAW_ARGS = ("pc", "pst", "t", "trial", "x", "oz", "r", "tau_meas", "kprev", "d", "u", "sig", "pout", "w")
 
 
 def test_cao_law_kernel_abi():
@@ -191,14 +192,14 @@ def test_cao_law_kernel_abi():
 def call_cao_law(pc, x, r, kprev, model=Arm2Params()):
     """Call the compiled law as the engine does: d = dynamics(model, x) first, observer at x[4:8]."""
     arm = Arm2(model)
-    d = np.full(arm.n_dyn, np.nan)
+    d = np.full(N_DYN, np.nan)
     arm.dynamics_kernel(model.packed(), np.ascontiguousarray(x[:4]), d)
     u = np.full(2, np.nan)
     sig = np.full(len(cao2021.SIGNALS), np.nan)
     pout = np.full(cao2021.N_PROFILE_KS, np.nan)
-    w = np.full(64, np.nan)
+    w = np.full(1, np.nan)
     tau_meas = np.array([3.0, -1.0])
-    cao2021.cao_law(pc, 0.25, np.ascontiguousarray(x), 4, r, tau_meas, kprev, d, u, sig, pout, w)
+    cao2021.cao_law(pc, np.zeros(1), 0.25, 0.0, np.ascontiguousarray(x), 4, r, tau_meas, kprev, d, u, sig, pout, w)
     return u, sig, pout
 
 
@@ -278,7 +279,7 @@ def _cao_hand(s_source="current", observer=None, x_extra=()):
     u = np.full(2, np.nan)
     sig = np.full(len(cao2021.SIGNALS), np.nan)
     pout = np.full(cao2021.N_PROFILE_KS, np.nan)
-    cao2021.cao_law(pc, 0.0, x, 4, r, np.zeros(2), kprev, D_HAND, u, sig, pout, np.zeros(64))
+    cao2021.cao_law(pc, np.zeros(1), 0.0, 0.0, x, 4, r, np.zeros(2), kprev, D_HAND, u, sig, pout, np.zeros(1))
     return u, sig, pout
 
 

@@ -10,7 +10,9 @@ from hypothesis import strategies as st
 from aan.controllers import han2023
 from aan.controllers.han2023 import HanController, HanGains, _learn, eta_rate, zeta_rate
 from aan.robots import HAN_LINKS, SEAArm2
-from aan.robots.sea import N_MCG, sea_dynamics
+from aan.robots.arm2 import planar_kinematics
+from aan.robots.sea import sea_dynamics
+from aan.sim.layout import D_KIN, D_KIN_REF, N_DYN
 from aan.sim import TrialSummary
 from aan.trajectories import planar_jacobian
 
@@ -76,15 +78,26 @@ def test_adaptation_follows_eq28_eq32_with_clamps():
     np.testing.assert_array_equal(rec["clamps_gamma"], [1, 1])
 
 
+def _with_kinematics(d, x, r, links=HAN_LINKS):
+    """The dynamics cache as the engine hands it to a law that needs kinematics: d, then the links'
+    planar kinematics at q and at q_d (aan.sim.layout.DYN)."""
+    full = np.zeros(N_DYN)
+    full[:len(d)] = d
+    planar_kinematics(links.packed(), x[0], x[1], full, D_KIN)
+    planar_kinematics(links.packed(), r[0], r[1], full, D_KIN_REF)
+    return full
+
+
 def _call_law(pc, x, r, tau_h, kprev=None):
     arm = SEAArm2()
-    d = np.empty(N_MCG)
+    d = np.zeros(N_DYN)
     sea_dynamics(arm.packed(), x, d)
+    d = _with_kinematics(d, x, r)
     u = np.empty(2)
     sig = np.empty(len(han2023.SIGNALS))
     pout = np.empty(han2023.N_PROFILE)
-    w = np.zeros(64)
-    han2023.han_law(pc, 0.0, x, 8, r, np.asarray(tau_h, float),
+    w = np.zeros(han2023.SCRATCH.size)
+    han2023.han_law(pc, np.zeros(1), 0.0, 0.0, x, 8, r, np.asarray(tau_h, float),
                     np.zeros(han2023.N_PROFILE) if kprev is None else kprev, d, u, sig, pout, w)
     return u, sig, pout, d
 
@@ -256,9 +269,10 @@ def _hand_call(pc, prof_prev, x=None, r=None, tau_h=(0.0, 0.0), w=None):
     u = np.full(2, np.nan)
     sig = np.full(len(han2023.SIGNALS), np.nan)
     pout = np.full(han2023.N_PROFILE, np.nan)
-    w = np.zeros(64) if w is None else w
-    han2023.han_law(pc, 0.0, np.asarray(x, float), 8, np.asarray(r, float), np.asarray(tau_h, float),
-                    np.asarray(prof_prev, float), D_HAND, u, sig, pout, w)
+    w = np.zeros(han2023.SCRATCH.size) if w is None else w
+    x, r = np.asarray(x, float), np.asarray(r, float)
+    han2023.han_law(pc, np.zeros(1), 0.0, 0.0, x, 8, r, np.asarray(tau_h, float),
+                    np.asarray(prof_prev, float), _with_kinematics(D_HAND, x, r), u, sig, pout, w)
     return u, sig, pout
 
 
@@ -345,7 +359,7 @@ def test_force_projection_uses_the_actual_jacobian_and_the_reference_direction()
     pc = HanController().base_params()
     names = han2023.SIGNALS
     x = np.r_[q, 0.0, 0.0, q, 0.0, 0.0]
-    w = np.zeros(64)
+    w = np.zeros(han2023.SCRATCH.size)
     for F, par, perp in (([1.0, 2.0], 2.2, 0.4), ([-1.0, -2.0], -2.2, -0.4)):
         _, sig, _ = _hand_call(pc, np.zeros(han2023.N_PROFILE), x=x, r=np.r_[q_d, qdot_d, 0.0, 0.0],
                                tau_h=Jq.T @ np.array(F), w=w)

@@ -24,7 +24,7 @@ from aan.controllers import pehlivan2016
 from aan.controllers.pehlivan2016 import MinimalAANController, growth_factor, mann_law
 from aan.sim import TrialSummary
 
-LAW_ARGS = ("pc", "t", "x", "oz", "r", "tau_meas", "kprev", "d", "u", "sig", "pout", "w")
+LAW_ARGS = ("pc", "pst", "t", "trial", "x", "oz", "r", "tau_meas", "kprev", "d", "u", "sig", "pout", "w")
 
 
 # ---------------------------------------------------------------------------
@@ -95,8 +95,8 @@ def call_mann(law, x=X_HAND, r=R_HAND, K=K_HAND, d=D_HAND):
     pc = np.r_[K, 1.0 if law == "printed" else 0.0]
     u = np.full(2, np.nan)
     sig = np.full(len(pehlivan2016.SIGNALS), np.nan)
-    mann_law(pc, 0.0, np.ascontiguousarray(x, float), 4, np.asarray(r, float), np.zeros(2), np.zeros(1),
-             np.asarray(d, float), u, sig, np.zeros(1), np.zeros(64))
+    mann_law(pc, np.zeros(1), 0.0, 0.0, np.ascontiguousarray(x, float), 4, np.asarray(r, float), np.zeros(2),
+             np.zeros(1), np.asarray(d, float), u, sig, np.zeros(1), np.zeros(1))
     return u, sig
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from aan.controllers import admittance as adm
-from aan.controllers import xu2023
+from aan.controllers import tracking, xu2023
 from aan.controllers.admittance import AdmittanceController, AdmittanceGains
 from aan.controllers.xu2023 import TabulatedEstimate, XuController, XuGains, gain_change_rate, task_windows
 from aan.patients import ConstantTorque
@@ -160,7 +160,7 @@ TAU_HAND = np.array([-5.275, 13.255])
 
 def test_slotine_li_tracking_torque_hand_value():
     out = np.full(6, np.nan)
-    xu2023.slotine_li(5.0, 4.0, 20.0, 15.0, D_HAND, X_HAND, 0.25, 0.7, 0.8, -0.2, 1.5, 2.0, out)
+    tracking.slotine_li(5.0, 4.0, 20.0, 15.0, D_HAND, X_HAND, 0.25, 0.7, 0.8, -0.2, 1.5, 2.0, out)
     np.testing.assert_allclose(out, np.r_[TAU_HAND, 0.05, -0.1, 0.45, -0.7], rtol=0, atol=1e-13)
 
 
@@ -177,8 +177,8 @@ def test_xu_law_subtracts_the_weighted_estimate_eq17(comp):
     u = np.full(2, np.nan)
     sig = np.full(len(xu2023.SIGNALS), np.nan)
     tau_h = np.array([3.0, -4.0])
-    law(pc, 0.3, X_HAND, 4, np.array([0.25, 0.7, 0.8, -0.2, 1.5, 2.0]), tau_h, np.zeros(1), D_HAND, u, sig,
-        np.zeros(1), np.zeros(64))
+    law(pc, ctrl.static_packed(), 0.3, 0.0, X_HAND, 4, np.array([0.25, 0.7, 0.8, -0.2, 1.5, 2.0]), tau_h,
+        np.zeros(1), D_HAND, u, sig, np.zeros(1), np.zeros(xu2023.SCRATCH.size))
     expected = TAU_HAND - comp * np.array([2.0, -1.0])
     np.testing.assert_allclose(u, expected, rtol=0, atol=1e-13)
     s = dict(zip(xu2023.SIGNALS, sig))
@@ -196,30 +196,37 @@ SHAPE = DeformationShape(0.1, 0.01)   # 11 waypoints, p = 0.1 s
 
 
 def _deform_pc(windows, mode="window", gain=0.5, floor=1.0):
-    """Parameter row for deformation_update: windows [(joint, t_start, mean|τ_req|)], all of shape SHAPE."""
+    """Parameter row and static block for deformation_update: windows [(joint, t_start, mean|τ_req|)], all of
+    shape SHAPE."""
     n = SHAPE.n
-    pc = np.zeros(xu2023.O_SHAPES + 3 * n)
-    pc[xu2023.O_SHAPES:] = SHAPE.packed()
+    pc = np.zeros(xu2023.N_PC)
+    pst = np.zeros(xu2023.S_SHAPES + 3 * n)
+    pst[xu2023.S_SHAPES:] = SHAPE.packed()
     pc[xu2023.O_NWIN] = len(windows)
     pc[xu2023.O_DELTA] = SHAPE.delta
     pc[xu2023.O_MU_MODE] = xu2023.MU_MODES[mode]
     pc[xu2023.O_FLOOR] = floor
     pc[xu2023.O_GAIN] = gain
     for k, (j, t0, req) in enumerate(windows):
-        o = xu2023.O_WIN + k * xu2023.WIN_W
-        pc[o:o + xu2023.WIN_W] = (j, t0, n, xu2023.O_SHAPES, req)
-    return pc
+        o = xu2023.S_WIN + k * xu2023.WIN_W
+        pst[o + xu2023.WF_JOINT] = j
+        pst[o + xu2023.WF_T0] = t0
+        pst[o + xu2023.WF_N] = n
+        pst[o + xu2023.WF_SHAPE] = xu2023.S_SHAPES
+        pst[o + xu2023.WF_REQ] = req
+    return pc, pst
 
 
-def _drive(pc, tau, tau_hat=(0.0, 0.0), t_end=0.25):
+def _drive(pcs, tau, tau_hat=(0.0, 0.0), t_end=0.25):
     """Call deformation_update at t = k/200 s (one sample each); returns t, Φ (n, 6) and μ (n, 2)."""
-    w = np.zeros(64)
+    pc, pst = pcs
+    w = np.zeros(xu2023.SCRATCH.size)
     t = np.arange(int(round(t_end * 200))) / 200.0
     phi = np.zeros((t.size, 6))
     mu = np.zeros((t.size, 2))
     out = np.empty(6)
     for k, tk in enumerate(t):
-        xu2023.deformation_update(pc, tk, np.asarray(tau(k, tk), float), np.asarray(tau_hat, float), w, out)
+        xu2023.deformation_update(pc, pst, tk, np.asarray(tau(k, tk), float), np.asarray(tau_hat, float), w, out)
         phi[k] = out
         mu[k] = w[xu2023.W_MU:xu2023.W_MU + 2]
     return t, phi, mu
@@ -330,7 +337,6 @@ def test_adapter_applies_eq21_eq22_per_joint_with_participation_from_the_previou
         np.testing.assert_allclose(pc[0, xu2023.O_KD:xu2023.O_KD + 2], expected_KD[i], rtol=1e-13)
         np.testing.assert_allclose([rec["KD1"][0], rec["KD2"][0]], expected_KD[i], rtol=1e-13)
         np.testing.assert_allclose([rec["omega1"][0], rec["omega2"][0]], expected_omega[i], rtol=1e-13, atol=1e-15)
-        assert pc[0, xu2023.O_TRIAL] == i
         if i:
             np.testing.assert_allclose([rec["u1_prev"][0], rec["u2_prev"][0]],
                                        np.array(abs_tau[i - 1]) / [4.0, 10.0], rtol=1e-14)
@@ -355,16 +361,16 @@ def test_admittance_law_and_state_derivative_hand_values():
     x = np.r_[X_HAND, 0.02, -0.01, 0.1, 0.2]
     u = np.full(2, np.nan)
     sig = np.full(len(adm.SIGNALS), np.nan)
-    w = np.zeros(64)
-    adm.admittance_law(pc, 0.0, x, 4, np.array([0.23, 0.71, 0.7, -0.4, 1.0, 5.1]), np.array([4.0, -2.0]),
-                       np.zeros(1), D_HAND, u, sig, np.zeros(1), w)
+    w = np.zeros(adm.SCRATCH.size)
+    adm.admittance_law(pc, np.zeros(1), 0.0, 0.0, x, 4, np.array([0.23, 0.71, 0.7, -0.4, 1.0, 5.1]),
+                       np.array([4.0, -2.0]), np.zeros(1), D_HAND, u, sig, np.zeros(1), w)
     np.testing.assert_allclose(u, TAU_HAND, rtol=0, atol=1e-12)
     s = dict(zip(adm.SIGNALS, sig))
     np.testing.assert_allclose([s["qd_des1"], s["qd_des2"], s["phi1"], s["phi2"]], [0.25, 0.7, 0.02, -0.01],
                                rtol=1e-14)
     np.testing.assert_allclose([s["epud_num1"], s["epud_num2"]], [4.0 * 0.02, 2.0 * 0.01], rtol=1e-14)
     dx = np.full(8, np.nan)
-    adm.admittance_zdot(pc, x, 4, u, D_HAND, dx, w)
+    adm.admittance_zdot(pc, np.zeros(1), x, 4, u, D_HAND, dx, w)
     np.testing.assert_allclose(dx[4:], [0.1, 0.2, 0.5, -3.1], rtol=0, atol=1e-14)
     assert np.isnan(dx[:4]).all()
 
@@ -395,11 +401,12 @@ def test_window_table_holds_each_joints_mean_required_torque_over_its_waypoints(
     ctrl = XuController(model=HipKneeRobot(), reference=ref, required_torque=lambda t: np.c_[t, -2.0 * t],
                         gains=XuGains(adapt=False), cycles=2)
     pc = ctrl.base_params()
+    pst = ctrl.static_packed()
     wins = ctrl.windows()
     assert len(wins) == int(pc[xu2023.O_NWIN]) >= 4 and {w[0] for w in wins} == {0, 1}
     for k, (j, t0, p) in enumerate(wins):
-        row = pc[xu2023.O_WIN + k * xu2023.WIN_W:xu2023.O_WIN + (k + 1) * xu2023.WIN_W]
+        row = pst[xu2023.S_WIN + k * xu2023.WIN_W:xu2023.S_WIN + (k + 1) * xu2023.WIN_W]
         n = int(round(p / 0.01)) + 1
-        assert (row[0], row[1], row[2]) == (j, pytest.approx(t0, abs=1e-12), n)
-        assert row[4] == pytest.approx((1.0 + j) * (t0 + (n - 1) * 0.01 / 2), rel=1e-12)
+        assert (row[xu2023.WF_JOINT], row[xu2023.WF_T0], row[xu2023.WF_N]) == (j, pytest.approx(t0, abs=1e-12), n)
+        assert row[xu2023.WF_REQ] == pytest.approx((1.0 + j) * (t0 + (n - 1) * 0.01 / 2), rel=1e-12)
     np.testing.assert_allclose(ctrl.mean_required(), [4.0, 8.0], rtol=1e-12)

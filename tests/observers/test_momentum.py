@@ -19,6 +19,7 @@ from aan.controllers import cao2021
 from aan.controllers.cao2021 import O_OBS_P
 from aan.observers import MomentumObserver
 from aan.robots import Arm2, Arm2Params
+from aan.sim.layout import D_F1, D_F2, N_DYN
 from paper_model import mcg_np, plant_rhs
 
 DESIGNS = [
@@ -87,7 +88,7 @@ def test_momentum_balance_behind_eq18(rng):
         np.testing.assert_allclose(pdot, C.T @ x[2:] - G + u + tau, rtol=1e-10, atol=1e-10)
 
 
-ZDOT_ARGS = ("pc", "x", "oz", "u", "d", "dx", "w")
+ZDOT_ARGS = ("pc", "pst", "x", "oz", "u", "d", "dx", "w")
 
 
 def test_cao_zdot_kernel_abi():
@@ -107,10 +108,10 @@ def test_observer_kernel_equals_numpy_eq21(rng):
     for _ in range(100):
         x = np.r_[rng.uniform(-3, 3, 2), rng.normal(0, 2, 2), rng.normal(0, 3, 2), rng.normal(0, 10, 2)]
         tau_c = rng.normal(0, 20, 2)
-        d = np.empty(arm.n_dyn)
+        d = np.zeros(N_DYN)
         arm.dynamics_kernel(params.packed(), x[:4], d)
         dx = np.full(8, np.nan)
-        cao2021.cao_zdot(pc, x, 4, tau_c, d, dx, np.zeros(64))
+        cao2021.cao_zdot(pc, np.zeros(1), x, 4, tau_c, d, dx, np.zeros(1))
         M, C, G = mcg_np(params, x)
         y = M @ x[2:4]                      # measured momentum, eq. (17)
         u = C.T @ x[2:4] - G + tau_c        # corrected u of eq. (18)
@@ -132,12 +133,17 @@ def test_observer_derivative_hand_value_every_term():
     from aan.observers.momentum import observer_deriv
 
     p = np.r_[np.arange(1.0, 9.0), -1.0, 0.5, 0.2, -2.0]
-    d = np.array([2.0, 0.3, 1.0, 0.1, -0.2, 0.4, 0.05, 1.5, -0.7])
+    d = np.zeros(N_DYN)
+    d[:9] = [2.0, 0.3, 1.0, 0.1, -0.2, 0.4, 0.05, 1.5, -0.7]
     x = np.array([0.7, -0.2, 0.5, -0.3, 0.8, -0.1, 2.0, -1.0])
     dx = np.full(8, np.nan)
     observer_deriv(p, 0, x, 4, np.array([3.0, -4.0]), d, dx)
     np.testing.assert_allclose(dx[4:], [3.44, -4.285, -2.25, 2.77], rtol=0, atol=1e-13)
     assert np.isnan(dx[:4]).all()
+    # a robot with friction f(q̇) = (0.3, −0.2): u = Cᵀq̇ − G − f + τ_c, so dp̂ drops by f, dτ̂ does not move
+    d[D_F1:D_F2 + 1] = (0.3, -0.2)
+    observer_deriv(p, 0, x, 4, np.array([3.0, -4.0]), d, dx)
+    np.testing.assert_allclose(dx[4:], [3.44 - 0.3, -4.285 + 0.2, -2.25, 2.77], rtol=0, atol=1e-13)
 
 
 def test_initial_state_is_measured_momentum_and_carries_estimate(rng):
@@ -145,12 +151,13 @@ def test_initial_state_is_measured_momentum_and_carries_estimate(rng):
     x = np.c_[rng.uniform(-2, 2, (3, 2)), rng.normal(0, 2, (3, 2))]
     z_prev = rng.normal(size=(3, 4))
     for carry in (True, False):
-        z = MomentumObserver(carry_estimate=carry).initial_z(params.packed(), x, z_prev)
+        z = MomentumObserver(carry_estimate=carry).initial_z(Arm2().model_dynamics(params.packed(), x), x, z_prev)
         for b in range(3):
             M, _, _ = mcg_np(params, x[b])
             np.testing.assert_allclose(z[b, :2], M @ x[b, 2:], rtol=1e-13)
         np.testing.assert_array_equal(z[:, 2:], z_prev[:, 2:] if carry else 0.0)
-    np.testing.assert_array_equal(MomentumObserver().initial_z(params.packed(), x, None)[:, 2:], 0.0)
+    d0 = Arm2().model_dynamics(params.packed(), x)
+    np.testing.assert_array_equal(MomentumObserver().initial_z(d0, x, None)[:, 2:], 0.0)
 
 
 @pytest.mark.parametrize("kw, field", [({"Q_tau": -1.0}, "Q_tau"), ({"R_e": 0.0}, "R_e"),

@@ -152,6 +152,7 @@ def test_cohort_and_single_robot_share_one_compilation():
     trial loop: one composed kernel, with one numba signature (read-only or broadcast
     inputs would add a second specialisation, i.e. a second multi-second compile).
     """
+    from aan.sim.engine import trial_kernel
     from aan.sim.kernel import build_trial_kernel
 
     opts = SimOptions(trial_period=0.1, trials=1, record_every=10)
@@ -161,9 +162,7 @@ def test_cohort_and_single_robot_share_one_compilation():
     simulate(Arm2(), OwnConstantTorque(np.array([[10.0, 0.0], [5.0, 1.0], [0.0, 2.0]])), Setpoint([1.0, 0.0]),
              CTRL, q0=[3, 2], qd0=[1, 0], options=opts, safety=SAFETY)
     assert build_trial_kernel.cache_info().currsize - before <= 1
-    run_trial, _ = build_trial_kernel(Arm2().dynamics_kernel, Arm2().kernel, OwnConstantTorque([0.0, 0.0]).kernel,
-                                      Setpoint([0.0, 0.0]).kernel, *CTRL.kernels, 4, 2, Arm2().n_dyn, CTRL.nz,
-                                      CTRL.nu, len(CTRL.signal_names), CTRL.n_profile, False)
+    run_trial, _ = trial_kernel(Arm2(), OwnConstantTorque([0.0, 0.0]), Setpoint([0.0, 0.0]), CTRL)
     assert len(run_trial.signatures) == 1, run_trial.signatures
 
 

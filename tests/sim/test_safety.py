@@ -25,7 +25,10 @@ from aan.robots.arm2 import dynamics as arm_dynamics
 from aan.sim import SafetyConfig, SafetyStage, SimOptions, simulate
 from aan.sim.safety import (C_COMMAND_HOLD, C_RATE_LIMITED, C_SATURATED, C_SENSOR_HOLD, hold_command,
                             limit_command, sensors_ok)
+from aan.sim.layout import N_DYN
 from aan.trajectories import Setpoint
+
+PST = np.zeros(1)  # cao_law's (empty) static block
 
 N_FUZZ = 200_000
 LIMITS = dict(torque_limit=(50.0, 30.0), position_limit=10.0, velocity_limit=50.0, torque_sensor_limit=100.0)
@@ -39,15 +42,15 @@ def fuzz_loop(PC, pm, ps, X, TAU, KP, dt, U, RAW, counters):
     u_last = np.zeros(2)
     sig = np.zeros(len(SIGNALS))  # the law writes every one of its signals
     pout = np.zeros(6)
-    w = np.zeros(64)
-    d = np.zeros(9)
+    w = np.zeros(1)
+    d = np.zeros(N_DYN)
     r = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     for i in range(X.shape[0]):
         x = X[i]
         th = TAU[i]
         arm_dynamics(pm, x, d)  # the engine evaluates the dynamics first, whatever the sensors say
         if sensors_ok(ps, nu, x, 2, th):
-            cao_law(PC[i], 0.0, x, 4, r, th, KP[i], d, u, sig, pout, w)
+            cao_law(PC[i], PST, 0.0, 0.0, x, 4, r, th, KP[i], d, u, sig, pout, w)
             RAW[i, 0] = u[0]
             RAW[i, 1] = u[1]
         else:

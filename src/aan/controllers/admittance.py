@@ -32,63 +32,72 @@ import numpy as np
 from .._validate import ConfigError, nonnegative, pair
 from ..sim._stack import stack_array
 from ..sim.components import Adapter, Controller
-from .xu2023 import slotine_li
+from ..sim.layout import Layout
+from .tracking import N_TRACK, TRACK_E, TRACK_QT, TRACK_TAU, slotine_li
 
-O_LAM = 0      # Λ (2)
-O_KD = 2       # K_D (2)
-O_MD = 4       # M_d (2)
-O_DD = 6       # D_d (2)
-O_KDD = 8      # K_d (2)
-N_PC = 10
-W_TH = 0       # the law hands τ_h to zdot through the scratch row (same stage)
+PARAMS = Layout("admittance.params")
+O_LAM = PARAMS.field("lam", 2, unit="1/s", doc="Λ")
+O_KD = PARAMS.field("KD", 2, unit="N m s/rad", doc="K_D of the position loop")
+O_MD = PARAMS.field("Md", 2, unit="kg m^2", doc="admittance inertia M_d")
+O_DD = PARAMS.field("Dd", 2, unit="N m s/rad", doc="admittance damping D_d")
+O_KDD = PARAMS.field("Kd", 2, unit="N m/rad", doc="admittance stiffness K_d")
+N_PC = PARAMS.freeze().size
+#: admittance states x[oz:oz+4]: offset x_a (2) and its rate v_a (2)
+STATES = Layout("admittance.states")
+Z_XA = STATES.field("x_a", 2, unit="rad")
+Z_VA = STATES.field("v_a", 2, unit="rad/s")
+NZ = STATES.freeze().size
+SCRATCH = Layout("admittance.scratch")
+W_TH = SCRATCH.field("tau_h", 2, unit="N m", doc="τ_h of the stage, from the law to zdot")
+SCRATCH.freeze()
 SIGNALS = ("qd_des1", "qd_des2", "phi1", "phi2", "qt1", "qt2", "e1", "e2", "abs_tau_h1", "abs_tau_h2",
            "abs_dd1", "abs_dd2", "epud_num1", "epud_num2", "u_sq", "abs_qt1", "abs_qt2")
 
 
 @nb.njit(cache=True, inline="always")
-def admittance_law(pc, t, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
-    track = stack_array(6)
-    xa1 = x[oz]
-    xa2 = x[oz + 1]
-    va1 = x[oz + 2]
-    va2 = x[oz + 3]
+def admittance_law(pc, pst, t, trial, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
+    track = stack_array(N_TRACK)
+    xa1 = x[oz + Z_XA]
+    xa2 = x[oz + Z_XA + 1]
+    va1 = x[oz + Z_VA]
+    va2 = x[oz + Z_VA + 1]
     aa1 = (tau_meas[0] - pc[O_DD] * va1 - pc[O_KDD] * xa1) / pc[O_MD]
     aa2 = (tau_meas[1] - pc[O_DD + 1] * va2 - pc[O_KDD + 1] * xa2) / pc[O_MD + 1]
     qd1 = r[0] + xa1
     qd2 = r[1] + xa2
     slotine_li(pc[O_LAM], pc[O_LAM + 1], pc[O_KD], pc[O_KD + 1], d, x, qd1, qd2, r[2] + va1, r[3] + va2,
                r[4] + aa1, r[5] + aa2, track)
-    u[0] = track[0]
-    u[1] = track[1]
+    u[0] = track[TRACK_TAU]
+    u[1] = track[TRACK_TAU + 1]
     w[W_TH] = tau_meas[0]
     w[W_TH + 1] = tau_meas[1]
     sig[0] = qd1
     sig[1] = qd2
     sig[2] = xa1
     sig[3] = xa2
-    sig[4] = track[2]
-    sig[5] = track[3]
-    sig[6] = track[4]
-    sig[7] = track[5]
+    sig[4] = track[TRACK_QT]
+    sig[5] = track[TRACK_QT + 1]
+    sig[6] = track[TRACK_E]
+    sig[7] = track[TRACK_E + 1]
     sig[8] = abs(tau_meas[0])
     sig[9] = abs(tau_meas[1])
     sig[10] = abs(xa1)
     sig[11] = abs(xa2)
     sig[12] = abs(tau_meas[0] * xa1)
     sig[13] = abs(tau_meas[1] * xa2)
-    sig[14] = track[0] * track[0] + track[1] * track[1]
-    sig[15] = abs(track[2])
-    sig[16] = abs(track[3])
+    sig[14] = track[TRACK_TAU] * track[TRACK_TAU] + track[TRACK_TAU + 1] * track[TRACK_TAU + 1]
+    sig[15] = abs(track[TRACK_QT])
+    sig[16] = abs(track[TRACK_QT + 1])
 
 
 @nb.njit(cache=True, inline="always")
-def admittance_zdot(pc, x, oz, u, d, dx, w):
+def admittance_zdot(pc, pst, x, oz, u, d, dx, w):
     """ẋ_a = v, v̇ = (τ_h − D_d v − K_d x_a)/M_d, with τ_h from the law of the same stage."""
     for j in range(2):
-        xa = x[oz + j]
-        va = x[oz + 2 + j]
-        dx[oz + j] = va
-        dx[oz + 2 + j] = (w[W_TH + j] - pc[O_DD + j] * va - pc[O_KDD + j] * xa) / pc[O_MD + j]
+        xa = x[oz + Z_XA + j]
+        va = x[oz + Z_VA + j]
+        dx[oz + Z_XA + j] = va
+        dx[oz + Z_VA + j] = (w[W_TH + j] - pc[O_DD + j] * va - pc[O_KDD + j] * xa) / pc[O_MD + j]
 
 
 @dataclass(frozen=True)
@@ -122,18 +131,19 @@ class AdmittanceController(Controller):
 
     Parameters
     ----------
-    model : HipKneeRobot
-        The position loop's model (M̂, Ĉ, Ĝ, f̂).
+    model : robot-like object with ``packed()``, or None
+        The position loop's model (M̂, Ĉ, Ĝ, f̂); None: the robot's own parameters.
     gains : AdmittanceGains
     activation_level : callable(i) -> (B, 2) or None
         EMG activity level per joint of task ``i`` (≥ 0; 1 = full participation; the
         scenario's EMG chain); ``None`` keeps the admittance fixed.
     """
 
-    nz = 4
+    nz = NZ
     signal_names = SIGNALS
+    scratch = SCRATCH
 
-    def __init__(self, *, model, gains: AdmittanceGains | None = None, activation_level=None):
+    def __init__(self, *, model=None, gains: AdmittanceGains | None = None, activation_level=None):
         self.model = model
         self.gains = gains if gains is not None else AdmittanceGains()
         self.activation_level = activation_level
@@ -144,9 +154,6 @@ class AdmittanceController(Controller):
     @property
     def kernels(self):
         return admittance_law, admittance_zdot
-
-    def model_packed(self):
-        return self.model.packed()
 
     def base_params(self) -> np.ndarray:
         g = self.gains

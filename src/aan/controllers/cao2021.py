@@ -27,9 +27,9 @@ import numba as nb
 import numpy as np
 
 from .._validate import ConfigError, choice, finite, in_open_interval, matrix, positive
-from ..observers.momentum import N_PACKED as N_OBS, NZ as NZ_OBS, MomentumObserver, observer_deriv
-from ..robots.arm2 import Arm2Params
+from ..observers.momentum import N_PACKED as N_OBS, NZ as NZ_OBS, Z_TAU, MomentumObserver, observer_deriv
 from ..sim.components import Adapter, Controller, TrialSummary
+from ..sim.layout import Layout
 from .impedance import IMPEDANCE_SIGNALS, impedance_signals, impedance_torque
 
 
@@ -137,22 +137,30 @@ class ErrorFactor(InteractionFactor):
 # ---------------------------------------------------------------------------
 # Kernels
 # ---------------------------------------------------------------------------
-# controller parameter layout
-O_C = 0                  # c_i
-O_WPREV = 1              # w_{i-1}
-O_PREV_S = 2             # 1.0: s from the previous trial at the same phase (ILC reading)
-O_OBS = 3                # 1.0: observer compensation, eq. (25)
-O_OBS_P = 4              # packed observer (L, A)
-N_PC = O_OBS_P + N_OBS
+# controller parameter layout (one row per robot)
+PARAMS = Layout("cao2021.params")
+O_C = PARAMS.field("c", doc="c_i of eq. (7)")
+O_WPREV = PARAMS.field("w_prev", doc="w_{i-1}")
+O_PREV_S = PARAMS.field("prev_s", doc="1.0: s from the previous trial at the same phase (ILC reading)")
+O_OBS = PARAMS.field("observer_on", doc="1.0: observer compensation, eq. (25)")
+O_OBS_P = PARAMS.field("observer", N_OBS, doc="packed observer (L, A)")
+N_PC = PARAMS.freeze().size
 # learned profile per grid sample: K11, K12, K22 (K is symmetric to the bit: eq. (7) adds s sᵀ
 # to a symmetric K₀), then s1, s2 only for the previous-trial reading of s
-N_PROFILE_K = 3
-N_PROFILE_KS = 5
+PROFILE = Layout("cao2021.profile")
+F_K11 = PROFILE.field("K11", unit="N m/rad")
+F_K12 = PROFILE.field("K12", unit="N m/rad")
+F_K22 = PROFILE.field("K22", unit="N m/rad")
+N_PROFILE_K = PROFILE.size
+F_S = PROFILE.field("s", 2, unit="rad/s", doc="s of the trial (only for s_source='previous')")
+N_PROFILE_KS = PROFILE.freeze().size
 SIGNALS = IMPEDANCE_SIGNALS + ("tau_hat1", "tau_hat2")
+#: index in ``sig`` of τ̂ (after the impedance signals)
+S_TAU_HAT = len(IMPEDANCE_SIGNALS)
 
 
 @nb.njit(cache=True, inline="always")
-def cao_law(pc, t, x, oz, r, tau_meas, kprev, d, u, sig, pout, w):
+def cao_law(pc, pst, t, trial, x, oz, r, tau_meas, kprev, d, u, sig, pout, w):
     """Eq. (7) stiffness and eq. (3)/(25) torque at one instant.
 
     ``d`` holds the controller model's M, C, G at x (engine-computed, see the kernel
@@ -168,34 +176,34 @@ def cao_law(pc, t, x, oz, r, tau_meas, kprev, d, u, sig, pout, w):
     wp = pc[O_WPREV]
     prev_s = pc[O_PREV_S] > 0.5
     if prev_s:
-        a1 = kprev[3]
-        a2 = kprev[4]
+        a1 = kprev[F_S]
+        a2 = kprev[F_S + 1]
     else:
         a1 = s1
         a2 = s2
-    K11 = c * (a1 * a1 + wp * kprev[0])
-    K12 = c * (a1 * a2 + wp * kprev[1])
+    K11 = c * (a1 * a1 + wp * kprev[F_K11])
+    K12 = c * (a1 * a2 + wp * kprev[F_K12])
     K21 = K12
-    K22 = c * (a2 * a2 + wp * kprev[2])
+    K22 = c * (a2 * a2 + wp * kprev[F_K22])
     th1 = 0.0
     th2 = 0.0
     if pc[O_OBS] > 0.5:
-        th1 = x[oz + 2]
-        th2 = x[oz + 3]
+        th1 = x[oz + Z_TAU]
+        th2 = x[oz + Z_TAU + 1]
     impedance_torque(d, r, qe1, qe2, ve1, ve2, K11, K12, K21, K22, th1, th2, 1.0, u)
-    pout[0] = K11
-    pout[1] = K12
-    pout[2] = K22
+    pout[F_K11] = K11
+    pout[F_K12] = K12
+    pout[F_K22] = K22
     if prev_s:
-        pout[3] = s1
-        pout[4] = s2
+        pout[F_S] = s1
+        pout[F_S + 1] = s2
     impedance_signals(sig, qe1, qe2, ve1, ve2, K11, K12, K21, K22)
-    sig[8] = th1
-    sig[9] = th2
+    sig[S_TAU_HAT] = th1
+    sig[S_TAU_HAT + 1] = th2
 
 
 @nb.njit(cache=True, inline="always")
-def cao_zdot(pc, x, oz, u, d, dx, w):
+def cao_zdot(pc, pst, x, oz, u, d, dx, w):
     """Observer states' derivative, written to dx[oz:oz+4] (eq. (21))."""
     if pc[O_OBS] > 0.5:
         observer_deriv(pc, O_OBS_P, x, oz, u, d, dx)
@@ -235,8 +243,9 @@ class CaoController(Controller):
         reading gives K ≡ 0 in trial 1, so the plant has no feedback and drifts.
     observer : MomentumObserver or None
         Enables eq. (25): τ̂_i from the momentum observer is subtracted.
-    model : Arm2Params
-        The controller's model of the robot (M, C, G); default the §3 arm.
+    model : packed-parameter object of the robot's kind (``.packed()``), or None
+        The controller's model of the robot (M, C, G); default (None) the robot's own
+        parameters, an exact model (Cao 2021 §3 assumes one).
 
     Notes
     -----
@@ -247,7 +256,7 @@ class CaoController(Controller):
 
     def __init__(self, *, factor: InteractionFactor | None = None, gamma: float = 0.01,
                  stiffness_initial=1.0, s_source: str = "current",
-                 observer: MomentumObserver | None = None, model: Arm2Params | None = None):
+                 observer: MomentumObserver | None = None, model=None):
         self.factor = factor if factor is not None else FixedFactor(0.4)
         if not isinstance(self.factor, InteractionFactor):
             raise ConfigError(f"factor must be an InteractionFactor, got {type(factor).__name__}")
@@ -261,7 +270,7 @@ class CaoController(Controller):
         self.s_source = choice("s_source", s_source, ("current", "previous"))
         self.n_profile = N_PROFILE_KS if s_source == "previous" else N_PROFILE_K
         self.observer = observer
-        self.model = model if model is not None else Arm2Params()
+        self.model = model
         self.nz = NZ_OBS if observer is not None else 0
 
     def __repr__(self):
@@ -276,16 +285,15 @@ class CaoController(Controller):
     def initial_profile(self, batch):
         K0 = self.stiffness_initial
         prof = np.zeros((batch, self.n_profile))
-        prof[:, :3] = (K0[0, 0], K0[0, 1], K0[1, 1])
+        prof[:, F_K11] = K0[0, 0]
+        prof[:, F_K12] = K0[0, 1]
+        prof[:, F_K22] = K0[1, 1]
         return prof
 
-    def initial_z(self, x_plant, z_prev):
+    def initial_z(self, x_plant, z_prev, model_d):
         if self.observer is None:
             return np.zeros((x_plant.shape[0], 0))
-        return self.observer.initial_z(self.model.packed(), x_plant, z_prev)
-
-    def model_packed(self) -> np.ndarray:
-        return self.model.packed()
+        return self.observer.initial_z(model_d, x_plant, z_prev)
 
     def base_params(self) -> np.ndarray:
         pc = np.zeros(N_PC)

@@ -45,23 +45,31 @@ import numba as nb
 import numpy as np
 
 from .._validate import ConfigError, choice, finite, pair, positive
-from ..robots.arm2 import P_L1, P_L2, Arm2Params
-from ..robots.sea import HAN_LINKS
 from ..sim.components import Adapter, Controller, zdot_none
+from ..sim.layout import (D_C11, D_C12, D_C21, D_C22, D_G1, D_G2, D_KIN, D_KIN_REF, D_M11, D_M12, D_M22, K_J11,
+                          K_J12, K_J21, K_J22, K_PX, K_PY, Layout)
 
-# controller parameter layout
-O_LAM = 0                  # λ
-O_J = 1                    # J (motor inertia in the model, eq. (20))
-O_L = 2                    # L_i (2, diagonal)
-O_LEARN = 4                # 1.0 after the first period (eq. (31))
-O_QK = 5                   # Q_K diag (2)
-O_QD = 7                   # Q_D diag (2)
-O_QT = 9                   # Q_τ diag (2)
-O_GAMMA = 11               # γ_i
-O_L1 = 12                  # link lengths for the Cartesian force/error (planar convention)
-O_L2 = 13
-N_PC = 14
-N_PROFILE = 10             # K (4, row-major), D (4), τ (2)
+# controller parameter layout (one row per robot)
+PARAMS = Layout("han2023.params")
+O_LAM = PARAMS.field("lam", unit="1/s", doc="λ")
+O_J = PARAMS.field("J", unit="kg m^2", doc="motor inertia in the model (M + J), eq. (20)")
+O_L = PARAMS.field("L", 2, unit="N m s/rad", doc="robust gain L_i (diagonal)")
+O_LEARN = PARAMS.field("learn", doc="1.0 after the first period (eq. (31))")
+O_QK = PARAMS.field("Q_K", 2, doc="learning rate of K (diagonal)")
+O_QD = PARAMS.field("Q_D", 2, doc="learning rate of D (diagonal)")
+O_QT = PARAMS.field("Q_tau", 2, doc="learning rate of τ (diagonal)")
+O_GAMMA = PARAMS.field("gamma", doc="forgetting factor γ_i")
+N_PC = PARAMS.freeze().size
+# learned profile per grid sample
+PROFILE = Layout("han2023.profile")
+F_K = PROFILE.field("K", 4, unit="N m/rad", doc="K(t), row-major")
+F_D = PROFILE.field("D", 4, unit="N m s/rad", doc="D(t), row-major")
+F_TAU = PROFILE.field("tau", 2, unit="N m", doc="τ(t)")
+N_PROFILE = PROFILE.freeze().size
+# scratch: the last defined unit tangent of the reference path (held where the reference stops)
+SCRATCH = Layout("han2023.scratch")
+W_TANGENT = SCRATCH.field("tangent", 2, doc="unit tangent [t_x, t_y] of the reference path")
+SCRATCH.freeze()
 SIGNALS = ("e1", "e2", "eps1", "eps2", "cart_err", "F_par", "F_perp", "F_perp_abs", "u_sq",
            "K11", "K22", "D11", "D22", "tau1", "tau2")
 
@@ -86,7 +94,7 @@ def _learn(prev, q, g, target):
 
 
 @nb.njit(cache=True, inline="always")
-def han_law(pc, t, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
+def han_law(pc, pst, t, trial, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
     lam = pc[O_LAM]
     J = pc[O_J]
     e1 = r[0] - x[0]
@@ -100,8 +108,8 @@ def han_law(pc, t, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
     ar1 = r[4] + lam * ed1
     ar2 = r[5] + lam * ed2
     # u_ref = (M + J) q̈_ref + C q̇_ref + G
-    u1 = (d[0] + J) * ar1 + d[1] * ar2 + d[3] * vr1 + d[4] * vr2 + d[7]
-    u2 = d[1] * ar1 + (d[2] + J) * ar2 + d[5] * vr1 + d[6] * vr2 + d[8]
+    u1 = (d[D_M11] + J) * ar1 + d[D_M12] * ar2 + d[D_C11] * vr1 + d[D_C12] * vr2 + d[D_G1]
+    u2 = d[D_M12] * ar1 + (d[D_M22] + J) * ar2 + d[D_C21] * vr1 + d[D_C22] * vr2 + d[D_G2]
     # learned impedance, eq. (30) solved exactly; zero in the first period, eq. (31)
     if pc[O_LEARN] > 0.5:
         g = pc[O_GAMMA]
@@ -109,16 +117,16 @@ def han_law(pc, t, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
         qk2 = pc[O_QK + 1]
         qd1 = pc[O_QD]
         qd2 = pc[O_QD + 1]
-        K11 = _learn(prof_prev[0], qk1, g, eps1 * e1)
-        K12 = _learn(prof_prev[1], qk1, g, eps1 * e2)
-        K21 = _learn(prof_prev[2], qk2, g, eps2 * e1)
-        K22 = _learn(prof_prev[3], qk2, g, eps2 * e2)
-        D11 = _learn(prof_prev[4], qd1, g, eps1 * ed1)
-        D12 = _learn(prof_prev[5], qd1, g, eps1 * ed2)
-        D21 = _learn(prof_prev[6], qd2, g, eps2 * ed1)
-        D22 = _learn(prof_prev[7], qd2, g, eps2 * ed2)
-        T1 = _learn(prof_prev[8], pc[O_QT], g, eps1)
-        T2 = _learn(prof_prev[9], pc[O_QT + 1], g, eps2)
+        K11 = _learn(prof_prev[F_K], qk1, g, eps1 * e1)
+        K12 = _learn(prof_prev[F_K + 1], qk1, g, eps1 * e2)
+        K21 = _learn(prof_prev[F_K + 2], qk2, g, eps2 * e1)
+        K22 = _learn(prof_prev[F_K + 3], qk2, g, eps2 * e2)
+        D11 = _learn(prof_prev[F_D], qd1, g, eps1 * ed1)
+        D12 = _learn(prof_prev[F_D + 1], qd1, g, eps1 * ed2)
+        D21 = _learn(prof_prev[F_D + 2], qd2, g, eps2 * ed1)
+        D22 = _learn(prof_prev[F_D + 3], qd2, g, eps2 * ed2)
+        T1 = _learn(prof_prev[F_TAU], pc[O_QT], g, eps1)
+        T2 = _learn(prof_prev[F_TAU + 1], pc[O_QT + 1], g, eps2)
     else:
         K11 = K12 = K21 = K22 = 0.0
         D11 = D12 = D21 = D22 = 0.0
@@ -127,48 +135,39 @@ def han_law(pc, t, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
     u2 += K21 * e1 + K22 * e2 + D21 * ed1 + D22 * ed2 + T2 + pc[O_L + 1] * eps2
     u[0] = u1
     u[1] = u2
-    pout[0] = K11
-    pout[1] = K12
-    pout[2] = K21
-    pout[3] = K22
-    pout[4] = D11
-    pout[5] = D12
-    pout[6] = D21
-    pout[7] = D22
-    pout[8] = T1
-    pout[9] = T2
-    # interaction evaluation, eqs. (24)-(25), planar kinematics
-    l1 = pc[O_L1]
-    l2 = pc[O_L2]
-    c1 = np.cos(x[0])
-    s1 = np.sin(x[0])
-    c12 = np.cos(x[0] + x[1])
-    s12 = np.sin(x[0] + x[1])
-    J11 = -l1 * s1 - l2 * s12
-    J12 = -l2 * s12
-    J21 = l1 * c1 + l2 * c12
-    J22 = l2 * c12
+    pout[F_K] = K11
+    pout[F_K + 1] = K12
+    pout[F_K + 2] = K21
+    pout[F_K + 3] = K22
+    pout[F_D] = D11
+    pout[F_D + 1] = D12
+    pout[F_D + 2] = D21
+    pout[F_D + 3] = D22
+    pout[F_TAU] = T1
+    pout[F_TAU + 1] = T2
+    # interaction evaluation, eqs. (24)-(25), with the robot's planar kinematics (the engine fills
+    # d[D_KIN:] at q and d[D_KIN_REF:] at q_d; the force split and |error| do not depend on the frame)
+    J11 = d[D_KIN + K_J11]
+    J12 = d[D_KIN + K_J12]
+    J21 = d[D_KIN + K_J21]
+    J22 = d[D_KIN + K_J22]
     det = J11 * J22 - J12 * J21
     # F = J^{-T} τ_h
     Fx = (J22 * tau_meas[0] - J21 * tau_meas[1]) / det
     Fy = (-J12 * tau_meas[0] + J11 * tau_meas[1]) / det
     # reference Cartesian velocity J(q_d) q̇_d and position error
-    cd1 = np.cos(r[0])
-    sd1 = np.sin(r[0])
-    cd12 = np.cos(r[0] + r[1])
-    sd12 = np.sin(r[0] + r[1])
-    vx = (-l1 * sd1 - l2 * sd12) * r[2] - l2 * sd12 * r[3]
-    vy = (l1 * cd1 + l2 * cd12) * r[2] + l2 * cd12 * r[3]
+    vx = d[D_KIN_REF + K_J11] * r[2] + d[D_KIN_REF + K_J12] * r[3]
+    vy = d[D_KIN_REF + K_J21] * r[2] + d[D_KIN_REF + K_J22] * r[3]
     speed = np.sqrt(vx * vx + vy * vy)
     if speed > 1e-9:
-        w[60] = vx / speed
-        w[61] = vy / speed
-    tx = w[60]
-    ty = w[61]
+        w[W_TANGENT] = vx / speed
+        w[W_TANGENT + 1] = vy / speed
+    tx = w[W_TANGENT]
+    ty = w[W_TANGENT + 1]
     F_par = Fx * tx + Fy * ty
     F_perp = -Fx * ty + Fy * tx
-    ex = l1 * (c1 - cd1) + l2 * (c12 - cd12)
-    ey = l1 * (s1 - sd1) + l2 * (s12 - sd12)
+    ex = d[D_KIN + K_PX] - d[D_KIN_REF + K_PX]
+    ey = d[D_KIN + K_PY] - d[D_KIN_REF + K_PY]
     sig[0] = e1
     sig[1] = e2
     sig[2] = eps1
@@ -251,18 +250,22 @@ class HanController(Controller):
     Parameters
     ----------
     gains : HanGains
-    model : Arm2Params
-        The controller's model of the links (default: Han's Table I, uniform links).
+    model : packed-parameter object of the robot's kind (``.packed()``), or None
+        The controller's model of the links; default (None) the robot's own parameters. The Han
+        scenarios pass Han's Table I links (:data:`aan.robots.sea.HAN_LINKS`), which do not know the
+        subject's hand mass.
     J : float
         Motor inertia in the reduced model (M + J), eq. (20) [kg m²].
     """
 
     n_profile = N_PROFILE
     signal_names = SIGNALS
+    needs = frozenset({"kinematics"})
+    scratch = SCRATCH
 
-    def __init__(self, *, gains: HanGains | None = None, model: Arm2Params | None = None, J: float = 0.1562):
+    def __init__(self, *, gains: HanGains | None = None, model=None, J: float = 0.1562):
         self.gains = gains if gains is not None else HanGains()
-        self.model = model if model is not None else HAN_LINKS
+        self.model = model
         self.J = positive("J", J)
 
     def __repr__(self):
@@ -277,9 +280,6 @@ class HanController(Controller):
     def kernels(self):
         return han_law, zdot_none
 
-    def model_packed(self):
-        return self.model.packed()
-
     def base_params(self) -> np.ndarray:
         g = self.gains
         pc = np.zeros(N_PC)
@@ -290,9 +290,6 @@ class HanController(Controller):
         pc[O_QD:O_QD + 2] = g.Q_D
         pc[O_QT:O_QT + 2] = g.Q_tau
         pc[O_GAMMA] = g.gamma0
-        mp = self.model.packed()
-        pc[O_L1] = mp[P_L1]
-        pc[O_L2] = mp[P_L2]
         return pc
 
     def adapter(self, batch):
@@ -304,10 +301,12 @@ class _HanAdapter(Adapter):
         self.ctrl = ctrl
         self.batch = batch
         g = ctrl.gains
-        self.L = np.tile(np.asarray(g.L0, float), (batch, 1))
-        self.gamma = np.full(batch, g.gamma0)
+        L0 = np.tile(np.asarray(g.L0, float), (batch, 1))
+        # operation 1 runs with L0: within the bounds like every later L (a clamp is counted)
+        self.L = np.clip(L0, *g.L_bounds)
         self.eta = np.zeros(batch)  # η_i of eq. (28) (cumulative)
-        self.clamps_L = np.zeros(batch)
+        self.gamma = np.full(batch, g.gamma0)
+        self.clamps_L = np.any(self.L != L0, axis=1).astype(float)
         self.clamps_gamma = np.zeros(batch)
 
     def before_trial(self, i, history):

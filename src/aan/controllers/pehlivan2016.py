@@ -35,11 +35,14 @@ import numba as nb
 import numpy as np
 
 from .._validate import choice, matrix, positive
-from ..robots.arm2 import Arm2Params
 from ..sim.components import Adapter, Controller, zdot_none
+from ..sim.layout import Layout
 from .impedance import IMPEDANCE_SIGNALS, impedance_signals, impedance_torque
 
-N_PC = 5  # K (2x2 row-major) | printed-sign flag
+PARAMS = Layout("pehlivan2016.params")
+O_K = PARAMS.field("K", 4, unit="N m/rad", doc="K_k of the trial, 2x2 row-major")
+O_PRINTED = PARAMS.field("printed", doc="1.0: the printed signs of Cao's eq. (31) reference")
+N_PC = PARAMS.freeze().size
 ERROR_SIGNALS = {"s_norm_end": ("final", "s_norm"), "s_norm_mean": ("mean", "s_norm"),
                  "s_norm_rms": ("rms", "s_norm"), "e_norm_mean": ("mean", "e_norm"),
                  "e_norm_end": ("final", "e_norm")}
@@ -47,17 +50,17 @@ SIGNALS = IMPEDANCE_SIGNALS
 
 
 @nb.njit(cache=True, inline="always")
-def mann_law(pc, t, x, oz, r, tau_meas, kprev, d, u, sig, pout, w):
-    """u = M q̈_r + C q̇_r + g − K_k s with K_k fixed in the trial (``pc[4]`` > 0.5: printed signs)."""
+def mann_law(pc, pst, t, trial, x, oz, r, tau_meas, kprev, d, u, sig, pout, w):
+    """u = M q̈_r + C q̇_r + g − K_k s with K_k fixed in the trial (``pc[O_PRINTED]`` > 0.5: printed signs)."""
     qe1 = x[0] - r[0]
     qe2 = x[1] - r[1]
     ve1 = x[2] - r[2]
     ve2 = x[3] - r[3]
-    K11 = pc[0]
-    K12 = pc[1]
-    K21 = pc[2]
-    K22 = pc[3]
-    sign = -1.0 if pc[4] > 0.5 else 1.0
+    K11 = pc[O_K]
+    K12 = pc[O_K + 1]
+    K21 = pc[O_K + 2]
+    K22 = pc[O_K + 3]
+    sign = -1.0 if pc[O_PRINTED] > 0.5 else 1.0
     impedance_torque(d, r, qe1, qe2, ve1, ve2, K11, K12, K21, K22, 0.0, 0.0, sign, u)
     impedance_signals(sig, qe1, qe2, ve1, ve2, K11, K12, K21, K22)
 
@@ -96,7 +99,7 @@ class MinimalAANController(Controller):
 
     def __init__(self, *, r_star: float = 0.8, gain_initial=1.0, error_signal: str = "s_norm_end",
                  law: str = "passivity", exponent: str = "printed", ratio_floor: float = 1e-6, min_growth: float = 1e-3,
-                 model: Arm2Params | None = None):
+                 model=None):
         self.r_star = positive("r_star", r_star)
         self.gain_initial = matrix("gain_initial", gain_initial, 2)
         self.error_signal = choice("error_signal", error_signal, ERROR_SIGNALS)
@@ -104,7 +107,7 @@ class MinimalAANController(Controller):
         self.exponent = choice("exponent", exponent, ("printed", "converging"))
         self.ratio_floor = positive("ratio_floor", ratio_floor)
         self.min_growth = positive("min_growth", min_growth)
-        self.model = model if model is not None else Arm2Params()
+        self.model = model  # None: the robot's own parameters (an exact model)
 
     def __repr__(self):
         return f"MinimalAANController(r_star={self.r_star}, error_signal={self.error_signal!r})"
@@ -112,9 +115,6 @@ class MinimalAANController(Controller):
     @property
     def kernels(self):
         return mann_law, zdot_none
-
-    def model_packed(self) -> np.ndarray:
-        return self.model.packed()
 
     def adapter(self, batch):
         return _MannAdapter(self, batch)
@@ -141,6 +141,6 @@ class _MannAdapter(Adapter):
                                    min_growth=c.min_growth)
             self.K = self.K * growth[:, None, None]
         pc = np.empty((self.batch, N_PC))
-        pc[:, :4] = self.K.reshape(self.batch, 4)
-        pc[:, 4] = 1.0 if c.law == "printed" else 0.0
+        pc[:, O_K:O_K + 4] = self.K.reshape(self.batch, 4)
+        pc[:, O_PRINTED] = 1.0 if c.law == "printed" else 0.0
         return pc, {"gain_growth": growth, "K11_trial": self.K[:, 0, 0].copy()}

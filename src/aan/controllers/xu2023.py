@@ -45,41 +45,57 @@ import numba as nb
 import numpy as np
 
 from .._validate import ConfigError, choice, nonnegative, pair, positive
+from ..observers.momentum import NZ as NZ_OBS, Z_TAU, MomentumObserver, observer_deriv
 from ..sim._stack import stack_array
 from ..sim.components import Adapter, Controller, zdot_none
+from ..sim.layout import Layout
 from ..sim.tables import table_cell
 from ..trajectories.deformation import DeformationShape, deformation_eval, phase_windows
+from .tracking import N_TRACK, TRACK_E, TRACK_QT, TRACK_TAU, slotine_li
 
 # ---------------------------------------------------------------------------
-# Parameter layout of the law (pc). Window table then shape tables then the estimator block.
+# Layouts. The per-robot row pc holds the gains; the static block pst (one for the batch) holds the
+# window table, the deformation shapes and the estimator's block (muscle tables, observer gains).
 # ---------------------------------------------------------------------------
-O_LAM = 0            # Λ (2)
-O_KD = 2             # K_D diag (2)
-O_COMP = 4           # weight on −τ̂_h (1 = eq. (17), 0 = no compensation)
-O_DEFORM = 5         # 1.0 deformation on
-O_GAIN = 6           # compliance gain [rad/(N m) per unit of δH1]
-O_FLOOR = 7          # μ floor on mean|τ_req| [N m]
-O_MU_MODE = 8        # 0 windowed, 1 pointwise (paper-literal), 2 fixed μ = 1
-O_DELTA = 9          # δ [s]
-O_NWIN = 10          # number of windows
-O_EST = 11           # offset of the estimator block
-O_TRIAL = 12         # the task index (the adapter writes it; estimators read it)
-O_WIN = 13           # window table: MAX_WIN rows of (joint, t_start, n_points, shape offset, mean|τ_req|)
-MAX_WIN = 16
-WIN_W = 5
-O_SHAPES = O_WIN + MAX_WIN * WIN_W
+PARAMS = Layout("xu2023.params")
+O_LAM = PARAMS.field("lam", 2, unit="1/s", doc="Λ")
+O_KD = PARAMS.field("KD", 2, unit="N m s/rad", doc="K_D (diagonal)")
+O_COMP = PARAMS.field("compensation", doc="weight on −τ̂_h (1 = eq. (17), 0 = no compensation)")
+O_DEFORM = PARAMS.field("deformation", doc="1.0: deformation on")
+O_GAIN = PARAMS.field("compliance_gain", unit="rad/(N m)", doc="per unit of δH1")
+O_FLOOR = PARAMS.field("mu_floor", unit="N m", doc="μ floor on mean|τ_req|")
+O_MU_MODE = PARAMS.field("mu_mode", doc="0 windowed, 1 pointwise (paper-literal), 2 fixed μ = 1")
+O_DELTA = PARAMS.field("delta", unit="s", doc="δ")
+O_NWIN = PARAMS.field("n_windows", doc="number of deformation windows")
+O_EST = PARAMS.field("estimate_offset", doc="offset of the estimator's block in the static block")
+N_PC = PARAMS.freeze().size
 MU_MODES = {"window": 0, "pointwise": 1, "one": 2}
 
+#: one row of the window table
+WINDOW = Layout("xu2023.window")
+WF_JOINT = WINDOW.field("joint")
+WF_T0 = WINDOW.field("t_start", unit="s")
+WF_N = WINDOW.field("n_points", doc="points of the deformation shape")
+WF_SHAPE = WINDOW.field("shape_offset", doc="offset of the shape in the static block")
+WF_REQ = WINDOW.field("mean_required", unit="N m", doc="mean|τ_req| over the window")
+WIN_W = WINDOW.freeze().size
+MAX_WIN = 16
+STATIC = Layout("xu2023.static")
+S_WIN = STATIC.field("windows", MAX_WIN * WIN_W, doc="MAX_WIN rows of WINDOW")
+S_SHAPES = STATIC.freeze().size   # the shapes, then the estimator's block, follow
+
 # persistent per-trial memory in the scratch row w (zeroed at every trial start)
-W_C = 40             # latched c per joint
-W_TI = 42            # window start per joint
-W_WIN = 44           # current window index + 1 per joint (0 = none yet)
-W_SUM = 46           # Σ|τ_h| over the current window, per joint
-W_CNT = 48           # samples in it
-W_MU = 50            # μ in use per joint
-W_LAST_T = 52        # last time a sample was accumulated (+1 so 0 means none)
-W_PREV_MEAN = 53     # mean|τ_h| of the previous window, per joint
-W_PREV_REQ = 55      # mean|τ_req| of the previous window, per joint
+SCRATCH = Layout("xu2023.scratch")
+W_C = SCRATCH.field("c", 2, doc="latched c per joint")
+W_TI = SCRATCH.field("t_start", 2, unit="s", doc="window start per joint")
+W_WIN = SCRATCH.field("window", 2, doc="current window index + 1 per joint (0 = none yet)")
+W_SUM = SCRATCH.field("sum_abs_tau_h", 2, unit="N m", doc="Σ|τ_h| over the current window")
+W_CNT = SCRATCH.field("count", 2, doc="samples in it")
+W_MU = SCRATCH.field("mu", 2, doc="μ in use per joint")
+W_LAST_T = SCRATCH.field("last_t", unit="s", doc="last time a sample was accumulated (+1 so 0 means none)")
+W_PREV_MEAN = SCRATCH.field("prev_mean", 2, unit="N m", doc="mean|τ_h| of the previous window")
+W_PREV_REQ = SCRATCH.field("prev_required", 2, unit="N m", doc="mean|τ_req| of the previous window")
+SCRATCH.freeze()
 
 SIGNALS = ("qd_des1", "qd_des2", "phi1", "phi2", "qt1", "qt2", "e1", "e2", "tau_hat1", "tau_hat2",
            "abs_tau_h1", "abs_tau_h2", "abs_dd1", "abs_dd2", "epud_num1", "epud_num2", "mu1", "mu2",
@@ -87,22 +103,45 @@ SIGNALS = ("qd_des1", "qd_des2", "phi1", "phi2", "qt1", "qt2", "e1", "e2", "tau_
 
 
 # ---------------------------------------------------------------------------
-# Human-torque estimates τ̂_h used by the law: est(pc, off, t, trial, x, out), reading their
-# block of pc from ``off`` on; ``trial`` is the task index.
+# Human-torque estimates τ̂_h used by the law: est(pst, off, t, trial, x, oz, out), reading their
+# block of the static block pst from ``off`` on; ``trial`` is the task index, x[oz:] the
+# controller's states (an observer's). An estimate declares ``kernel``, ``packed()`` and, when it
+# has states, ``nz``, ``zdot`` (as a controller's zdot) and ``initial_z(model_d, x, z_prev)``.
 # ---------------------------------------------------------------------------
 @nb.njit(cache=True, inline="always")
-def _no_estimate(pc, off, t, trial, x, out):
+def _no_estimate(pst, off, t, trial, x, oz, out):
     out[0] = 0.0
     out[1] = 0.0
 
 
+#: header of a tabulated estimate's block: [dt, n], then τ1 (n), τ2 (n)
+TABLE = Layout("xu2023.estimate_table")
+T_DT = TABLE.field("dt", unit="s")
+T_N = TABLE.field("n", doc="samples per joint")
+T_DATA = TABLE.freeze().size
+
+
 @nb.njit(cache=True, inline="always")
-def _tabulated_estimate(pc, off, t, trial, x, out):
+def _tabulated_estimate(pst, off, t, trial, x, oz, out):
     """Linear interpolation of a torque table [dt, n, τ1..., τ2...] at time t (held at the ends)."""
-    n = int(pc[off + 1])
-    i, a = table_cell(t, pc[off], n)
-    out[0] = (1 - a) * pc[off + 2 + i] + a * pc[off + 3 + i]
-    out[1] = (1 - a) * pc[off + 2 + n + i] + a * pc[off + 3 + n + i]
+    n = int(pst[off + T_N])
+    i, a = table_cell(t, pst[off + T_DT], n)
+    o = off + T_DATA
+    out[0] = (1 - a) * pst[o + i] + a * pst[o + 1 + i]
+    out[1] = (1 - a) * pst[o + n + i] + a * pst[o + 1 + n + i]
+
+
+@nb.njit(cache=True, inline="always")
+def _observer_estimate(pst, off, t, trial, x, oz, out):
+    """τ̂_h = the momentum observer's τ̂ (its states x[oz:oz+4])."""
+    out[0] = x[oz + Z_TAU]
+    out[1] = x[oz + Z_TAU + 1]
+
+
+@nb.njit(cache=True, inline="always")
+def _observer_zdot(pc, pst, x, oz, u, d, dx, w):
+    """The observer of :class:`ObserverEstimate`, its gains at pst[pc[O_EST]:] (Cao 2021 eq. (21))."""
+    observer_deriv(pst, int(pc[O_EST]), x, oz, u, d, dx)
 
 
 class NoEstimate:
@@ -112,6 +151,32 @@ class NoEstimate:
 
     def packed(self) -> np.ndarray:
         return np.zeros(0)
+
+
+class ObserverEstimate:
+    """τ̂_h from the generalized-momentum Kalman observer (Cao 2021 §2.3) instead of EMG.
+
+    For a patient without muscles (no EMG), the observer estimates the torque the patient
+    applies from the robot's own motion and command; on a robot with friction it subtracts
+    the friction model (:func:`aan.observers.momentum.observer_deriv`). None of the papers
+    combines Xu's law with this observer.
+    """
+
+    kernel = staticmethod(_observer_estimate)
+    zdot = staticmethod(_observer_zdot)
+    nz = NZ_OBS
+
+    def __init__(self, observer: MomentumObserver | None = None):
+        self.observer = observer if observer is not None else MomentumObserver()
+
+    def __repr__(self):
+        return f"ObserverEstimate({self.observer!r})"
+
+    def packed(self) -> np.ndarray:
+        return self.observer.packed()
+
+    def initial_z(self, model_d, x_plant, z_prev):
+        return self.observer.initial_z(model_d, x_plant, z_prev)
 
 
 class TabulatedEstimate:
@@ -129,17 +194,21 @@ class TabulatedEstimate:
         self.table = tab
 
     def packed(self) -> np.ndarray:
-        return np.concatenate([[self.dt, self.table.shape[0]], self.table[:, 0], self.table[:, 1]])
+        head = np.zeros(T_DATA)
+        head[T_DT] = self.dt
+        head[T_N] = self.table.shape[0]
+        return np.concatenate([head, self.table[:, 0], self.table[:, 1]])
 
 
 # ---------------------------------------------------------------------------
 # The law
 # ---------------------------------------------------------------------------
 @nb.njit(cache=True, inline="always")
-def deformation_update(pc, t, tau_meas, tau_hat, w, phi):
+def deformation_update(pc, pst, t, tau_meas, tau_hat, w, phi):
     """Deformation Φ, Φ̇, Φ̈ per joint at t (written to phi[0:6] as [Φ1, Φ2, Φ̇1, Φ̇2, Φ̈1, Φ̈2]).
 
-    Keeps the window state in the scratch row w (persistent over the trial);
+    The windows and shapes are in the static block ``pst``; keeps the window state in the
+    scratch row w (persistent over the trial);
     ``tau_hat`` is the estimator's τ̂_h(t), used by the pointwise (paper-literal) μ only.
     """
     for k in range(6):
@@ -156,16 +225,16 @@ def deformation_update(pc, t, tau_meas, tau_hat, w, phi):
         # the window of joint j containing t (windows do not overlap per joint)
         found = -1
         for k in range(nwin):
-            o = O_WIN + k * WIN_W
-            if int(pc[o]) == j:
-                ts = pc[o + 1]
-                p = (pc[o + 2] - 1.0) * delta
+            o = S_WIN + k * WIN_W
+            if int(pst[o + WF_JOINT]) == j:
+                ts = pst[o + WF_T0]
+                p = (pst[o + WF_N] - 1.0) * delta
                 if ts <= t + 1e-12 and t < ts + p - 1e-12:
                     found = k
                     break
         if found < 0:
             continue
-        o = O_WIN + found * WIN_W
+        o = S_WIN + found * WIN_W
         if int(w[W_WIN + j]) != found + 1:
             # entering a new window: close the previous one, set μ, latch c = gain μ τ_h(t_i)
             if w[W_CNT + j] > 0.0:
@@ -186,42 +255,18 @@ def deformation_update(pc, t, tau_meas, tau_hat, w, phi):
             else:
                 mu = 1.0
             w[W_MU + j] = mu
-            w[W_PREV_REQ + j] = pc[o + 4]
-            w[W_TI + j] = pc[o + 1]
+            w[W_PREV_REQ + j] = pst[o + WF_REQ]
+            w[W_TI + j] = pst[o + WF_T0]
             w[W_WIN + j] = found + 1.0
             w[W_C + j] = pc[O_GAIN] * mu * tau_meas[j]
-        n = int(pc[o + 2])
-        so = int(pc[o + 3])
+        n = int(pst[o + WF_N])
+        so = int(pst[o + WF_SHAPE])
         s = t - w[W_TI + j]
         c = w[W_C + j]
-        h, hd, hdd = deformation_eval(pc, so, n, delta, s)
+        h, hd, hdd = deformation_eval(pst, so, n, delta, s)
         phi[j] = c * h
         phi[2 + j] = c * hd
         phi[4 + j] = c * hdd
-
-
-@nb.njit(cache=True, inline="always")
-def slotine_li(l1, l2, kd1, kd2, d, x, qd1, qd2, vd1, vd2, ad1, ad2, out):
-    """Tracking torque M̂q̈_r + Ĉq̇_r + Ĝ + f̂ − K_D e (d = model dynamics at x, hipknee layout).
-
-    Writes out = [τ1, τ2, q̃1, q̃2, e1, e2] with q̃ = q − q_d and e = q̃̇ + Λq̃.
-    """
-    qt1 = x[0] - qd1
-    qt2 = x[1] - qd2
-    qtd1 = x[2] - vd1
-    qtd2 = x[3] - vd2
-    e1 = qtd1 + l1 * qt1
-    e2 = qtd2 + l2 * qt2
-    vr1 = vd1 - l1 * qt1
-    vr2 = vd2 - l2 * qt2
-    ar1 = ad1 - l1 * qtd1
-    ar2 = ad2 - l2 * qtd2
-    out[0] = d[0] * ar1 + d[1] * ar2 + d[3] * vr1 + d[4] * vr2 + d[7] + d[9] - kd1 * e1
-    out[1] = d[1] * ar1 + d[2] * ar2 + d[5] * vr1 + d[6] * vr2 + d[8] + d[10] - kd2 * e2
-    out[2] = qt1
-    out[3] = qt2
-    out[4] = e1
-    out[5] = e2
 
 
 @functools.lru_cache(maxsize=None)
@@ -229,13 +274,13 @@ def make_law(estimate_kernel):
     """The compiled Xu law for one τ̂_h estimator kernel (cached, so the trial kernel is reused)."""
 
     @nb.njit(cache=False, inline="always")
-    def xu_law(pc, t, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
+    def xu_law(pc, pst, t, trial, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
         phi = stack_array(6)
         th = stack_array(2)
-        track = stack_array(6)
-        estimate_kernel(pc, int(pc[O_EST]), t, int(pc[O_TRIAL]), x, th)
+        track = stack_array(N_TRACK)
+        estimate_kernel(pst, int(pc[O_EST]), t, trial, x, oz, th)
         if pc[O_DEFORM] > 0.5:
-            deformation_update(pc, t, tau_meas, th, w, phi)
+            deformation_update(pc, pst, t, tau_meas, th, w, phi)
         else:
             for k in range(6):
                 phi[k] = 0.0
@@ -244,12 +289,12 @@ def make_law(estimate_kernel):
         slotine_li(pc[O_LAM], pc[O_LAM + 1], pc[O_KD], pc[O_KD + 1], d, x, qd1, qd2, r[2] + phi[2],
                    r[3] + phi[3], r[4] + phi[4], r[5] + phi[5], track)
         comp = pc[O_COMP]
-        u1 = track[0] - comp * th[0]
-        u2 = track[1] - comp * th[1]
-        qt1 = track[2]
-        qt2 = track[3]
-        e1 = track[4]
-        e2 = track[5]
+        u1 = track[TRACK_TAU] - comp * th[0]
+        u2 = track[TRACK_TAU + 1] - comp * th[1]
+        qt1 = track[TRACK_QT]
+        qt2 = track[TRACK_QT + 1]
+        e1 = track[TRACK_E]
+        e2 = track[TRACK_E + 1]
         u[0] = u1
         u[1] = u2
         sig[0] = qd1
@@ -358,21 +403,24 @@ class XuController(Controller):
 
     Parameters
     ----------
-    model : HipKneeRobot
+    model : robot-like object with ``packed()`` (e.g. a :class:`~aan.robots.HipKneeRobot`), or None
         The controller's model of robot + leg (M̂, Ĉ, Ĝ, f̂); a mismatch with the plant is the
-        paper's model uncertainty.
+        paper's model uncertainty. None: the robot's own parameters (an exact model).
     reference : a reference with ``joint(t) -> (q, q̇, q̈)`` and ``period``
         The task trajectory q_d* (the deformation windows come from it).
     required_torque : callable(t) -> (n, 2)
         τ_req, the torque the subject needs to do the task alone [N m] (for μ and u_i).
-    estimate : NoEstimate | TabulatedEstimate | ...
-        Source of τ̂_h in eq. (17) (the EMG-driven estimate in the full system).
+    estimate : NoEstimate | TabulatedEstimate | ObserverEstimate | MuscleEstimate
+        Source of τ̂_h in eq. (17): the EMG-driven estimate in the paper
+        (:class:`aan.patients.MuscleEstimate`); the momentum observer for a patient without EMG.
     gains : XuGains
     """
 
     signal_names = SIGNALS
 
-    def __init__(self, *, model, reference, required_torque, estimate=None, gains: XuGains | None = None,
+    scratch = SCRATCH
+
+    def __init__(self, *, model=None, reference, required_torque, estimate=None, gains: XuGains | None = None,
                  cycles: int = 1):
         self.model = model
         self.reference = reference
@@ -381,18 +429,22 @@ class XuController(Controller):
         self.cycles = int(cycles)
         self.required_torque = required_torque
         self.estimate = estimate if estimate is not None else NoEstimate()
+        self.nz = int(getattr(self.estimate, "nz", 0))
         self.gains = gains if gains is not None else XuGains()
-        self._static = self._static_block()
+        self._windows = self._window_block()
 
     def __repr__(self):
-        return f"XuController(gains={self.gains!r})"
+        return f"XuController(gains={self.gains!r}, estimate={type(self.estimate).__name__})"
 
     @property
     def kernels(self):
-        return make_law(self.estimate.kernel), zdot_none
+        zdot = getattr(self.estimate, "zdot", None) if self.nz else None
+        return make_law(self.estimate.kernel), (zdot if zdot is not None else zdot_none)
 
-    def model_packed(self):
-        return self.model.packed()
+    def initial_z(self, x_plant, z_prev, model_d):
+        if not self.nz:
+            return np.zeros((x_plant.shape[0], 0))
+        return self.estimate.initial_z(model_d, x_plant, z_prev)
 
     @property
     def task_period(self) -> float:
@@ -403,28 +455,38 @@ class XuController(Controller):
         """The deformation windows [(joint, t_start, duration)] of one task."""
         return task_windows(self.reference, self.cycles, self.gains.delta)
 
-    def _static_block(self) -> np.ndarray:
+    def _window_block(self) -> np.ndarray:
+        """The window table and the shapes (the static block up to the estimator's block)."""
         g = self.gains
         wins = self.windows() if g.deformation else []
         if len(wins) > MAX_WIN:
             raise ConfigError(f"the reference has {len(wins)} deformation windows; at most {MAX_WIN} are supported")
-        table = np.zeros(MAX_WIN * WIN_W)
+        table = np.zeros(S_SHAPES)
         shapes = []
-        off = O_SHAPES
+        off = S_SHAPES
         for k, (j, t0, p) in enumerate(wins):
             shape = DeformationShape(p, g.delta, norm=g.norm)
             n = shape.n
             tt = t0 + np.arange(n) * g.delta
             req = float(np.mean(np.abs(self.required_torque(tt)[:, j])))
-            table[k * WIN_W:(k + 1) * WIN_W] = (j, t0, n, off, req)
+            row = S_WIN + k * WIN_W
+            table[row + WF_JOINT] = j
+            table[row + WF_T0] = t0
+            table[row + WF_N] = n
+            table[row + WF_SHAPE] = off
+            table[row + WF_REQ] = req
             shapes.append(shape.packed())
             off += 3 * n
         self._n_windows = len(wins)
         return np.concatenate([table] + shapes)
 
+    def static_packed(self) -> np.ndarray:
+        """Windows, shapes and the estimator's block (muscle tables), shared by the batch."""
+        return np.concatenate([self._windows, self.estimate.packed()])
+
     def base_params(self) -> np.ndarray:
         g = self.gains
-        head = np.zeros(O_WIN)
+        head = np.zeros(N_PC)
         head[O_LAM:O_LAM + 2] = g.lam
         head[O_KD:O_KD + 2] = g.KD0
         head[O_COMP] = g.compensation
@@ -434,8 +496,8 @@ class XuController(Controller):
         head[O_MU_MODE] = MU_MODES[g.mu_mode]
         head[O_DELTA] = g.delta
         head[O_NWIN] = self._n_windows
-        head[O_EST] = O_WIN + self._static.shape[0]
-        return np.concatenate([head, self._static, self.estimate.packed()])
+        head[O_EST] = self._windows.shape[0]
+        return head
 
     def mean_required(self, dt: float = 1e-3) -> np.ndarray:
         """Trial mean of |τ_req| per joint [N m] (the denominator of u_i)."""
@@ -477,7 +539,6 @@ class _XuAdapter(Adapter):
             self.omega = omega
         pc = np.tile(self.base, (self.batch, 1))
         pc[:, O_KD:O_KD + 2] = self.KD
-        pc[:, O_TRIAL] = i
         return pc, {"KD1": self.KD[:, 0].copy(), "KD2": self.KD[:, 1].copy(), "omega1": self.omega[:, 0].copy(),
                     "omega2": self.omega[:, 1].copy(), "u1_prev": u_cur[:, 0].copy(), "u2_prev": u_cur[:, 1].copy(),
                     "clamps": self.clamps.copy()}

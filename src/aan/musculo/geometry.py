@@ -75,6 +75,7 @@ import numba as nb
 import numpy as np
 
 from .._validate import ConfigError, MissingExtra, UnwritableDirectory, cut, finite, positive
+from ..sim.layout import Layout
 
 __all__ = [
     "MUSCLES",
@@ -109,8 +110,20 @@ KNEE_COUPLED_JOINTS: tuple[str, ...] = (
 
 MODEL_NAME = "myolegs"
 _FORMAT = 1
-#: Length of the header of the packed geometry array (see :meth:`MuscleGeometry.packed`).
-GEOM_HEADER = 16
+#: Header of the packed geometry array (see :meth:`MuscleGeometry.packed`); the table follows it.
+GEOM = Layout("musculo.geometry_header")
+G_M = GEOM.field("n_muscles")
+G_NH = GEOM.field("n_hip", doc="hip nodes")
+G_NK = GEOM.field("n_knee", doc="knee nodes")
+G_HIP0 = GEOM.field("hip_0", unit="rad", doc="first (ghost) hip node")
+G_KNEE0 = GEOM.field("knee_0", unit="rad", doc="first (ghost) knee node")
+G_STEP = GEOM.field("step", unit="rad", doc="grid step h")
+G_HIP_LO = GEOM.field("hip_lo", unit="rad")
+G_HIP_HI = GEOM.field("hip_hi", unit="rad")
+G_KNEE_LO = GEOM.field("knee_lo", unit="rad")
+G_KNEE_HI = GEOM.field("knee_hi", unit="rad")
+GEOM.field("reserved", 6, doc="zeros (keeps the table 16-aligned)")
+GEOM_HEADER = GEOM.freeze().size
 _INSTALL_HINT = ("the Xu 2023 scenarios need the musculo extra to build the MyoLeg muscle geometry table: "
                  "pip install 'aan[musculo]' (from a checkout: .venv/bin/pip install -e '.[musculo]')")
 
@@ -450,12 +463,12 @@ def geometry_eval(packed, q_hip, q_knee, l_out, r_out):
     r_out : (2 M,) float64
         Written: ``r_out[2 m] = ∂l_m/∂q_hip``, ``r_out[2 m + 1] = ∂l_m/∂q_knee`` [m].
     """
-    M = int(packed[0])
-    nh = int(packed[1])
-    nk = int(packed[2])
-    h = packed[5]
-    i, tx = _cell(q_hip, packed[3], h, packed[6], packed[7], nh)
-    j, ty = _cell(q_knee, packed[4], h, packed[8], packed[9], nk)
+    M = int(packed[G_M])
+    nh = int(packed[G_NH])
+    nk = int(packed[G_NK])
+    h = packed[G_STEP]
+    i, tx = _cell(q_hip, packed[G_HIP0], h, packed[G_HIP_LO], packed[G_HIP_HI], nh)
+    j, ty = _cell(q_knee, packed[G_KNEE0], h, packed[G_KNEE_LO], packed[G_KNEE_HI], nk)
     for m in range(M):
         l_out[m] = 0.0
         r_out[2 * m] = 0.0
@@ -464,7 +477,7 @@ def geometry_eval(packed, q_hip, q_knee, l_out, r_out):
         wa = _cr_weight(tx, a)
         for b in range(4):
             w = wa * _cr_weight(ty, b)
-            base = 16 + ((i - 1 + a) * nk + (j - 1 + b)) * 3 * M
+            base = GEOM_HEADER + ((i - 1 + a) * nk + (j - 1 + b)) * 3 * M
             for m in range(M):
                 l_out[m] += w * packed[base + m]
                 r_out[2 * m] += w * packed[base + M + m]
@@ -511,8 +524,10 @@ class MuscleGeometry:
         object.__setattr__(self, "muscles", tuple(self.muscles))
         packed = np.zeros(GEOM_HEADER + tab.size)
         g = self.grid
-        packed[:10] = [M, g.n_hip, g.n_knee, g.hip[0] - g.step, g.knee[0] - g.step, g.step,
-                       g.hip[0], g.hip[1], g.knee[0], g.knee[1]]
+        for k, v in ((G_M, M), (G_NH, g.n_hip), (G_NK, g.n_knee), (G_HIP0, g.hip[0] - g.step),
+                     (G_KNEE0, g.knee[0] - g.step), (G_STEP, g.step), (G_HIP_LO, g.hip[0]), (G_HIP_HI, g.hip[1]),
+                     (G_KNEE_LO, g.knee[0]), (G_KNEE_HI, g.knee[1])):
+            packed[k] = v
         packed[GEOM_HEADER:] = tab.ravel()
         packed.setflags(write=False)
         object.__setattr__(self, "_packed", packed)

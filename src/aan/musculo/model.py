@@ -36,6 +36,7 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from .._validate import ConfigError, choice, finite, positive
+from ..sim.layout import Layout
 from .channels import CHANNELS, channel_matrix
 from .geometry import MuscleGeometry, geometry_eval, load_geometry
 from .hill import mtu_force_parts, nb_mtu_force_parts
@@ -44,10 +45,26 @@ from .passive import nb_riener_edrich_1999, riener_edrich_1999
 
 __all__ = ["MuscleModel", "muscle_torque", "MUSCLE_HEADER", "MUSCLE_STRIDE", "PASSIVE_MODES"]
 
-#: Header length and per-muscle stride of :meth:`MuscleModel.packed_muscles`.
-MUSCLE_HEADER = 8
-MUSCLE_STRIDE = 6
-#: Passive-torque modes and their codes in the packed header (slot 6; slot 7 is ``passive_scale``).
+#: Header and per-muscle row of :meth:`MuscleModel.packed_muscles`.
+HEADER = Layout("musculo.muscles_header")
+H_M = HEADER.field("n_muscles")
+H_GAMMA = HEADER.field("gamma", doc="γ of the force-length curve (Thelen 2003)")
+H_KPE = HEADER.field("k_pe", doc="passive exponential shape")
+H_EPS0 = HEADER.field("eps0", doc="passive strain at F0")
+H_AF = HEADER.field("A_f", doc="force-velocity shape")
+H_FLEN = HEADER.field("f_len", doc="maximum lengthening force / F0")
+H_PASSIVE = HEADER.field("passive_mode", doc="index in PASSIVE_MODES")
+H_PASSIVE_SCALE = HEADER.field("passive_scale", doc="weight of the joint passive moment (mode 'joint')")
+MUSCLE_HEADER = HEADER.freeze().size
+ROW = Layout("musculo.muscle_row")
+R_F0 = ROW.field("F0", unit="N")
+R_L0 = ROW.field("l0", unit="m")
+R_LTS = ROW.field("l_ts", unit="m")
+R_H = ROW.field("h", unit="m", doc="l0 sin φ0")
+R_VMAX = ROW.field("v_max", unit="m/s")
+R_PHI0 = ROW.field("phi0", unit="rad")
+MUSCLE_STRIDE = ROW.freeze().size
+#: Passive-torque modes and their codes in the packed header (``H_PASSIVE``).
 PASSIVE_MODES = ("fibre", "joint", "none")
 
 
@@ -76,29 +93,29 @@ def muscle_torque(pg, pm, q_hip, q_knee, qd_hip, qd_knee, act, alpha, tau_out, l
         Scratch for the geometry (overwritten: l_mt [m], moment arms [m]).
     """
     geometry_eval(pg, q_hip, q_knee, l_scr, r_scr)
-    M = int(pm[0])
-    gamma = pm[1]
-    k_pe = pm[2]
-    eps0 = pm[3]
-    A_f = pm[4]
-    f_len = pm[5]
-    mode = int(pm[6])
+    M = int(pm[H_M])
+    gamma = pm[H_GAMMA]
+    k_pe = pm[H_KPE]
+    eps0 = pm[H_EPS0]
+    A_f = pm[H_AF]
+    f_len = pm[H_FLEN]
+    mode = int(pm[H_PASSIVE])
     fibre_passive = 1.0 if mode == 0 else 0.0
     t0 = 0.0
     t1 = 0.0
     for m in range(M):
-        o = 8 + 6 * m
+        o = MUSCLE_HEADER + MUSCLE_STRIDE * m
         rh = r_scr[2 * m]
         rk = r_scr[2 * m + 1]
-        fa, fp = nb_mtu_force_parts(l_scr[m], rh * qd_hip + rk * qd_knee, pm[o], pm[o + 1], pm[o + 2],
-                                    pm[o + 3], pm[o + 4], gamma, k_pe, eps0, A_f, f_len)
+        fa, fp = nb_mtu_force_parts(l_scr[m], rh * qd_hip + rk * qd_knee, pm[o + R_F0], pm[o + R_L0], pm[o + R_LTS],
+                                    pm[o + R_H], pm[o + R_VMAX], gamma, k_pe, eps0, A_f, f_len)
         F = alpha * (act[m] * fa + fibre_passive * fp)
         t0 -= F * rh
         t1 -= F * rk
     if mode == 1:
         mh, mk = nb_riener_edrich_1999(q_hip, q_knee, 0.0)
-        t0 += pm[7] * mh
-        t1 += pm[7] * mk
+        t0 += pm[H_PASSIVE_SCALE] * mh
+        t1 += pm[H_PASSIVE_SCALE] * mk
     tau_out[0] = t0
     tau_out[1] = t1
 
@@ -174,9 +191,14 @@ class MuscleModel:
         """Packed Hill parameters for :func:`muscle_torque` (layout in its docstring)."""
         p, k = self.parameters, self.parameters.constants
         out = np.zeros(MUSCLE_HEADER + MUSCLE_STRIDE * p.n_muscles)
-        out[:8] = [p.n_muscles, k.gamma, k.k_pe, k.eps0, k.A_f, k.f_len, PASSIVE_MODES.index(self.passive),
-                   self.passive_scale]
-        rows = np.column_stack([p.F0, p.l0, p.l_ts, p.thickness, p.vmax, p.phi0])
+        for o, v in ((H_M, p.n_muscles), (H_GAMMA, k.gamma), (H_KPE, k.k_pe), (H_EPS0, k.eps0), (H_AF, k.A_f),
+                     (H_FLEN, k.f_len), (H_PASSIVE, PASSIVE_MODES.index(self.passive)),
+                     (H_PASSIVE_SCALE, self.passive_scale)):
+            out[o] = v
+        rows = np.zeros((p.n_muscles, MUSCLE_STRIDE))
+        for o, v in ((R_F0, p.F0), (R_L0, p.l0), (R_LTS, p.l_ts), (R_H, p.thickness), (R_VMAX, p.vmax),
+                     (R_PHI0, p.phi0)):
+            rows[:, o] = v
         out[MUSCLE_HEADER:] = rows.ravel()
         return out
 

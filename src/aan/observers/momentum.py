@@ -5,6 +5,10 @@ With p = M(q) q̇ (eq. (17)) and the dynamics of eq. (1),
 .. math::  \dot p = C^T(q,\dot q)\dot q - G(q) + \tau_c + \tau_i = u + \tau_i,
            \qquad u = C^T\dot q - G + \tau_c .
 
+On a robot with joint friction f(q̇) (one that offers ``"friction"``, e.g. the hip–knee
+robot), :math:`u = C^T\dot q - G - f + \tau_c`, so τ̂ estimates the interaction torque and
+not the friction; on the others f = 0 and u is Cao's.
+
 (Eq. (18) prints ``u − τ_i`` and ``u = C^T q̇ + τ_c``: with eq. (1) as written the
 interaction torque enters with a plus sign and −G belongs in u; the sign is fixed
 here so the estimate converges to +τ_i.)
@@ -37,12 +41,18 @@ import numpy as np
 import scipy.linalg
 
 from .._validate import matrix, spd
-from ..robots.arm2 import mcg
+from ..sim.layout import D_C11, D_C12, D_C21, D_C22, D_F1, D_F2, D_G1, D_G2, D_M11, D_M12, D_M22, Layout
 
-#: number of observer states: [p̂ (2), τ̂ (2)]
-NZ = 4
-#: packed layout: L (4x2 row-major, 8) | A (2x2 row-major, 4)
-N_PACKED = 12
+#: observer states, x[oz:oz+NZ]
+STATES = Layout("momentum_observer.states")
+Z_P = STATES.field("p_hat", 2, unit="N m s", doc="estimated generalized momentum p̂")
+Z_TAU = STATES.field("tau_hat", 2, unit="N m", doc="estimated interaction torque τ̂")
+NZ = STATES.freeze().size
+#: packed parameters (inside a controller's row from an offset o)
+PACKED = Layout("momentum_observer.params")
+O_L = PACKED.field("L", 8, doc="Kalman gain L, 4x2 row-major (eq. (22))")
+O_A = PACKED.field("A", 4, unit="1/s", doc="torque model A, 2x2 row-major (eq. (19))")
+N_PACKED = PACKED.freeze().size
 
 
 @dataclass(frozen=True)
@@ -101,47 +111,44 @@ class MomentumObserver:
     def packed(self) -> np.ndarray:
         return np.concatenate([self.gain().ravel(), self.A.ravel()])
 
-    def initial_z(self, robot_packed: np.ndarray, x_plant: np.ndarray, z_prev: np.ndarray | None) -> np.ndarray:
-        """Observer state at a trial start: p̂ = measured M(q)q̇, τ̂ = 0 or carried over."""
+    def initial_z(self, model_d: np.ndarray, x_plant: np.ndarray, z_prev: np.ndarray | None) -> np.ndarray:
+        """Observer state at a trial start: p̂ = measured M(q)q̇, τ̂ = 0 or carried over.
+
+        ``model_d`` is the controller model's dynamics at x_plant, (B, N_DYN) (aan.sim.layout.DYN).
+        """
         B = x_plant.shape[0]
         z = np.zeros((B, NZ))
-        w = np.empty(16)
-        out = np.empty(2)
-        rp = np.broadcast_to(robot_packed, (B, robot_packed.shape[-1]))
-        for b in range(B):
-            _measured_momentum(rp[b], x_plant[b], w, out)
-            z[b, :2] = out
+        d = np.atleast_2d(model_d)
+        v1, v2 = x_plant[:, 2], x_plant[:, 3]
+        z[:, Z_P] = d[:, D_M11] * v1 + d[:, D_M12] * v2
+        z[:, Z_P + 1] = d[:, D_M12] * v1 + d[:, D_M22] * v2
         if z_prev is not None and self.carry_estimate:
-            z[:, 2:] = z_prev[:, 2:4]
+            z[:, Z_TAU:Z_TAU + 2] = z_prev[:, Z_TAU:Z_TAU + 2]
         return z
-
-
-@nb.njit(cache=True)
-def _measured_momentum(pm, x, w, out):
-    mcg(pm, x[0], x[1], x[2], x[3], w)
-    out[0] = w[0] * x[2] + w[1] * x[3]
-    out[1] = w[1] * x[2] + w[2] * x[3]
 
 
 @nb.njit(cache=True, inline="always")
 def observer_deriv(p, o, x, oz, tau_c, w, dx):
     """Observer right-hand side, eq. (21), for z = [p̂, τ̂] = x[oz:oz+4], into dx[oz:oz+4].
 
-    ``p[o:o+12]`` is the packed observer (L, A), x[:4] the measured [q, q̇], ``tau_c``
-    the applied command and ``w`` the controller model's M, C, G at x (mcg layout).
+    ``p[o:o+12]`` is the packed observer (L, A; :data:`PACKED`), x[:4] the measured [q, q̇],
+    ``tau_c`` the applied command and ``w`` the controller model's dynamics at x
+    (aan.sim.layout.DYN; the friction entries are 0 on a robot without friction).
     """
     v1 = x[2]
     v2 = x[3]
-    p1 = w[0] * v1 + w[1] * v2
-    p2 = w[1] * v1 + w[2] * v2
-    # u = Cᵀ q̇ − G + τ_c
-    u1 = w[3] * v1 + w[5] * v2 - w[7] + tau_c[0]
-    u2 = w[4] * v1 + w[6] * v2 - w[8] + tau_c[1]
-    e1 = p1 - x[oz]
-    e2 = p2 - x[oz + 1]
-    t1 = x[oz + 2]
-    t2 = x[oz + 3]
-    dx[oz] = u1 + t1 + p[o] * e1 + p[o + 1] * e2
-    dx[oz + 1] = u2 + t2 + p[o + 2] * e1 + p[o + 3] * e2
-    dx[oz + 2] = p[o + 8] * t1 + p[o + 9] * t2 + p[o + 4] * e1 + p[o + 5] * e2
-    dx[oz + 3] = p[o + 10] * t1 + p[o + 11] * t2 + p[o + 6] * e1 + p[o + 7] * e2
+    p1 = w[D_M11] * v1 + w[D_M12] * v2
+    p2 = w[D_M12] * v1 + w[D_M22] * v2
+    # u = Cᵀ q̇ − G − f + τ_c
+    u1 = w[D_C11] * v1 + w[D_C21] * v2 - w[D_G1] - w[D_F1] + tau_c[0]
+    u2 = w[D_C12] * v1 + w[D_C22] * v2 - w[D_G2] - w[D_F2] + tau_c[1]
+    e1 = p1 - x[oz + Z_P]
+    e2 = p2 - x[oz + Z_P + 1]
+    t1 = x[oz + Z_TAU]
+    t2 = x[oz + Z_TAU + 1]
+    L = o + O_L
+    A = o + O_A
+    dx[oz + Z_P] = u1 + t1 + p[L] * e1 + p[L + 1] * e2
+    dx[oz + Z_P + 1] = u2 + t2 + p[L + 2] * e1 + p[L + 3] * e2
+    dx[oz + Z_TAU] = p[A] * t1 + p[A + 1] * t2 + p[L + 4] * e1 + p[L + 5] * e2
+    dx[oz + Z_TAU + 1] = p[A + 2] * t1 + p[A + 3] * t2 + p[L + 6] * e1 + p[L + 7] * e2

@@ -16,7 +16,7 @@ per task (see :mod:`aan.scenarios.xu2023`), so they are tabulated before the tas
 Tables are one block per task, (n_tasks, n, M), at a fixed sampling step; a task
 beyond the table uses the last block.
 
-Packed layout (patient row, and the estimator's block in the controller row)::
+Packed layout (patient row, and the estimator's block in the controller's static block; :data:`BLOCK`)::
 
     [dt, n, M, n_tasks, alpha, off_geometry, off_muscles, off_table, | geometry | muscles | table]
 
@@ -32,28 +32,40 @@ from .._validate import ConfigError, positive
 from ..musculo.model import muscle_torque
 from ..sim._stack import stack_array
 from ..sim.components import Patient
+from ..sim.layout import Layout
 from ..sim.tables import table_cell
 
-HEADER = 8
+#: header of a packed muscle block (offsets relative to the block's start)
+BLOCK = Layout("patients.muscle_block")
+B_DT = BLOCK.field("dt", unit="s", doc="activation table step")
+B_N = BLOCK.field("n", doc="samples per task")
+B_M = BLOCK.field("n_muscles")
+B_TASKS = BLOCK.field("n_tasks")
+B_ALPHA = BLOCK.field("alpha", doc="force scale α of eq. (2)")
+B_GEOM = BLOCK.field("off_geometry", doc="offset of the packed geometry")
+B_MUSCLES = BLOCK.field("off_muscles", doc="offset of the packed muscles")
+B_TABLE = BLOCK.field("off_table", doc="offset of the activation tables (n_tasks, n, M)")
+HEADER = BLOCK.freeze().size
 MAX_MUSCLES = 24
+MOMENT_ARMS = 2 * MAX_MUSCLES  # two moment arms per muscle (hip, knee)
 
 
 @nb.njit(cache=True, inline="always")
 def _muscle_block_torque(pb, off, t, trial, x, out):
     """τ of the muscle block at pb[off:] for task ``trial`` at time t (activations interpolated linearly)."""
-    dt = pb[off]
-    n = int(pb[off + 1])
-    M = int(pb[off + 2])
-    nt = int(pb[off + 3])
-    alpha = pb[off + 4]
-    og = off + int(pb[off + 5])
-    om = off + int(pb[off + 6])
-    ot = off + int(pb[off + 7])
+    dt = pb[off + B_DT]
+    n = int(pb[off + B_N])
+    M = int(pb[off + B_M])
+    nt = int(pb[off + B_TASKS])
+    alpha = pb[off + B_ALPHA]
+    og = off + int(pb[off + B_GEOM])
+    om = off + int(pb[off + B_MUSCLES])
+    ot = off + int(pb[off + B_TABLE])
     k = int(min(max(trial, 0), nt - 1))  # the engine passes the trial index as a float
     i, a = table_cell(t, dt, n)
-    act = stack_array(24)  # MAX_MUSCLES (a literal: the stack size is a compile-time constant)
-    l_scr = stack_array(24)
-    r_scr = stack_array(48)
+    act = stack_array(MAX_MUSCLES)  # module constants: numba sees compile-time sizes
+    l_scr = stack_array(MAX_MUSCLES)
+    r_scr = stack_array(MOMENT_ARMS)
     base = ot + (k * n + i) * M
     for m in range(M):
         act[m] = (1.0 - a) * pb[base + m] + a * pb[base + M + m]
@@ -63,6 +75,12 @@ def _muscle_block_torque(pb, off, t, trial, x, out):
 @nb.njit(cache=True, inline="always")
 def _patient_kernel(ph, t, trial, x, out):
     _muscle_block_torque(ph, 0, t, trial, x, out)
+
+
+@nb.njit(cache=True, inline="always")
+def _estimate_kernel(pst, off, t, trial, x, oz, out):
+    """The estimate-kernel form (:mod:`aan.controllers.xu2023`): the block in the static block at ``off``."""
+    _muscle_block_torque(pst, off, t, trial, x, out)
 
 
 def pack_block(model, alpha: float, tables, dt: float) -> np.ndarray:
@@ -83,7 +101,10 @@ def pack_block(model, alpha: float, tables, dt: float) -> np.ndarray:
     og = HEADER
     om = og + pg.shape[0]
     ot = om + pm.shape[0]
-    head = np.array([dt, tab.shape[1], model.n_muscles, tab.shape[0], alpha, og, om, ot], float)
+    head = np.zeros(HEADER)
+    for o, v in ((B_DT, dt), (B_N, tab.shape[1]), (B_M, model.n_muscles), (B_TASKS, tab.shape[0]),
+                 (B_ALPHA, alpha), (B_GEOM, og), (B_MUSCLES, om), (B_TABLE, ot)):
+        head[o] = v
     return np.concatenate([head, pg, pm, tab.ravel()])
 
 
@@ -126,7 +147,7 @@ class MuscleEstimate:
     the calibrated shape factor; ``alpha`` the calibrated scale factor.
     """
 
-    kernel = staticmethod(_muscle_block_torque)
+    kernel = staticmethod(_estimate_kernel)
 
     def __init__(self, model, activations, dt: float, alpha: float = 1.0):
         self.model = model

@@ -29,6 +29,8 @@ import numba as nb
 import numpy as np
 
 from .._validate import nonnegative, positive
+from ..sim.components import Robot
+from ..sim.layout import D_C11, D_C12, D_C21, D_C22, D_G1, D_G2, D_M11, D_M12, D_M22, K_J11, K_J12, K_J21, K_J22, K_PX, K_PY
 from ..sim.safety import WorkspaceLimits
 
 # Packed parameter vector layout (derived constants, so the kernels do no redundant work).
@@ -87,9 +89,10 @@ class Arm2Params:
 
 
 # ---------------------------------------------------------------------------
-# Kernels. ``mcg`` writes [M11, M12, M22, C11, C12, C21, C22, G1, G2] into ``out``.
+# Kernels. ``mcg`` writes M, C, G into ``out`` in the engine's dynamics layout
+# (aan.sim.layout.DYN: [M11, M12, M22, C11, C12, C21, C22, G1, G2, ...]).
 # ---------------------------------------------------------------------------
-N_MCG = 9
+N_MCG = D_G2 + 1
 
 
 @nb.njit(cache=True, inline="always")
@@ -100,17 +103,35 @@ def mcg(p, q1, q2, v1, v2, out):
     c2 = np.cos(q2)
     s2 = np.sin(q2)
     a2 = p[P_A2]
-    out[0] = p[P_A1] + 2.0 * a2 * c2
-    out[1] = p[P_A3] + a2 * c2
-    out[2] = p[P_A3]
+    out[D_M11] = p[P_A1] + 2.0 * a2 * c2
+    out[D_M12] = p[P_A3] + a2 * c2
+    out[D_M22] = p[P_A3]
     h = a2 * s2
-    out[3] = -h * v2
-    out[4] = -h * (v1 + v2)
-    out[5] = h * v1
-    out[6] = 0.0
+    out[D_C11] = -h * v2
+    out[D_C12] = -h * (v1 + v2)
+    out[D_C21] = h * v1
+    out[D_C22] = 0.0
     s12 = s1 * c2 + c1 * s2  # sin(q1 + q2): two sincos per evaluation instead of four trig calls
-    out[7] = p[P_B1] * s1 + p[P_B2] * s12
-    out[8] = p[P_B2] * s12
+    out[D_G1] = p[P_B1] * s1 + p[P_B2] * s12
+    out[D_G2] = p[P_B2] * s12
+
+
+@nb.njit(cache=True, inline="always")
+def planar_kinematics(p, q1, q2, out, o):
+    """End point [m] and Jacobian [m/rad] of the two links at (q1, q2), angles from the downward
+    vertical (:meth:`Arm2.forward_kinematics`), into out[o:] in the layout aan.sim.layout.KIN."""
+    l1 = p[P_L1]
+    l2 = p[P_L2]
+    s1 = math.sin(q1)
+    c1 = math.cos(q1)
+    s12 = math.sin(q1 + q2)
+    c12 = math.cos(q1 + q2)
+    out[o + K_PX] = l1 * s1 + l2 * s12
+    out[o + K_PY] = -l1 * c1 - l2 * c12
+    out[o + K_J11] = l1 * c1 + l2 * c12
+    out[o + K_J12] = l2 * c12
+    out[o + K_J21] = l1 * s1 + l2 * s12
+    out[o + K_J22] = l2 * s12
 
 
 @nb.njit(cache=True, inline="always")
@@ -126,24 +147,24 @@ def plant_deriv(p, x, u, tau_h, w, dx):
     ``w`` holds :func:`dynamics` (M, C, G) at x, computed once per RK4 stage by the engine.
     Solves M q̈ = u + τ_h − C q̇ − G by explicit 2x2 algebra.
     """
-    r1 = u[0] + tau_h[0] - w[3] * x[2] - w[4] * x[3] - w[7]
-    r2 = u[1] + tau_h[1] - w[5] * x[2] - w[6] * x[3] - w[8]
-    det = w[0] * w[2] - w[1] * w[1]
+    r1 = u[0] + tau_h[0] - w[D_C11] * x[2] - w[D_C12] * x[3] - w[D_G1]
+    r2 = u[1] + tau_h[1] - w[D_C21] * x[2] - w[D_C22] * x[3] - w[D_G2]
+    det = w[D_M11] * w[D_M22] - w[D_M12] * w[D_M12]
     dx[0] = x[2]
     dx[1] = x[3]
-    dx[2] = (w[2] * r1 - w[1] * r2) / det
-    dx[3] = (w[0] * r2 - w[1] * r1) / det
+    dx[2] = (w[D_M22] * r1 - w[D_M12] * r2) / det
+    dx[3] = (w[D_M11] * r2 - w[D_M12] * r1) / det
 
 
 @nb.njit(cache=True)
 def momentum(p, x, w, out):
     """Generalized momentum p = M(q) q̇ (Cao 2021 eq. (17)); uses ``w`` as scratch."""
     mcg(p, x[0], x[1], x[2], x[3], w)
-    out[0] = w[0] * x[2] + w[1] * x[3]
-    out[1] = w[1] * x[2] + w[2] * x[3]
+    out[0] = w[D_M11] * x[2] + w[D_M12] * x[3]
+    out[1] = w[D_M12] * x[2] + w[D_M22] * x[3]
 
 
-class Arm2:
+class Arm2(Robot):
     """The planar 2-link plant: parameters, kinematics and compiled dynamics kernels.
 
     Examples
@@ -155,6 +176,7 @@ class Arm2:
     n_dof = 2
     nx = NX
     state_names = ("q1", "q2", "qd1", "qd2")
+    offers = frozenset({"dynamics", "kinematics"})
     sensor_limits_default = (50.0, 200.0)  # |q| [rad], |q̇| [rad/s]
     #: Cao 2021's arm is a generic planar chain without joint stops; its §3.4 mAAN transient turns q₁ to
     #: 11 rad and no reproduction exceeds 3 rad/s. Four turns either way and 50 rad/s flag a runaway.
@@ -180,7 +202,11 @@ class Arm2:
         """``dynamics(p, x, d)``: M, C, G at x packed as in :func:`mcg` (shared per RK4 stage)."""
         return dynamics
 
-    n_dyn = N_MCG
+    @property
+    def kinematics_kernel(self):
+        """:func:`planar_kinematics` (end point and Jacobian, angles from the downward vertical)."""
+        return planar_kinematics
+
     #: entries of ``packed()`` that the dynamics kernel reads (a controller model has these)
     n_model_params = N_PARAMS
 
@@ -195,9 +221,9 @@ class Arm2:
         qd = np.asarray(qd, float)
         out = np.empty(N_MCG)
         mcg(self.packed(), q[0], q[1], qd[0], qd[1], out)
-        M = np.array([[out[0], out[1]], [out[1], out[2]]])
-        C = np.array([[out[3], out[4]], [out[5], out[6]]])
-        return M, C, out[7:9].copy()
+        M = np.array([[out[D_M11], out[D_M12]], [out[D_M12], out[D_M22]]])
+        C = np.array([[out[D_C11], out[D_C12]], [out[D_C21], out[D_C22]]])
+        return M, C, out[D_G1:D_G2 + 1].copy()
 
     def mass_matrix_derivative(self, q, qd):
         """Ṁ(q, q̇) in closed form (for the skew-symmetry check, Property 1)."""

@@ -43,16 +43,19 @@ import numba as nb
 import numpy as np
 
 from .._validate import nonnegative, pair, positive
+from ..sim.components import Robot
+from ..sim.layout import (D_C11, D_C12, D_C21, D_C22, D_F1, D_F2, D_G1, D_G2, D_M11, D_M12, D_M22, K_J12,
+                          K_J22, N_DYN_ROBOT)
 from ..sim.safety import WorkspaceLimits
-from .arm2 import N_MCG, N_PARAMS, Arm2Params, mcg
+from .arm2 import N_PARAMS, Arm2Params, mcg, planar_kinematics
 
 # packed layout: arm2 packed (N_PARAMS) | b1 b2 | fc1 fc2 | v_s
 P_B = N_PARAMS
 P_FC = N_PARAMS + 2
 P_VS = N_PARAMS + 4
 N_PACKED = N_PARAMS + 5
-#: dynamics cache: mcg layout (9) | friction torque f(q̇) (2)
-N_DYN = N_MCG + 2
+#: entries of the dynamics cache this robot fills: M, C, G and the friction torque f(q̇)
+N_DYN = N_DYN_ROBOT
 NX = 4
 
 # Winter (2009) Table 4.1 segment fractions: mass / M, length / H, COM from proximal / length,
@@ -140,30 +143,39 @@ class FrictionParams:
 
 @nb.njit(cache=True, inline="always")
 def hipknee_dynamics(p, x, d):
-    """M, C, G in hip/knee-flexion coordinates (mcg layout) and the friction torque f(q̇) in d[9:11]."""
+    """M, C, G in hip/knee-flexion coordinates and the friction torque f(q̇) (aan.sim.layout.DYN)."""
     mcg(p, x[0], -x[1], x[2], -x[3], d)
-    d[1] = -d[1]
-    d[4] = -d[4]
-    d[5] = -d[5]
-    d[8] = -d[8]
+    d[D_M12] = -d[D_M12]
+    d[D_C12] = -d[D_C12]
+    d[D_C21] = -d[D_C21]
+    d[D_G2] = -d[D_G2]
     vs = p[P_VS]
-    d[9] = p[P_B] * x[2] + p[P_FC] * math.tanh(x[2] / vs)
-    d[10] = p[P_B + 1] * x[3] + p[P_FC + 1] * math.tanh(x[3] / vs)
+    d[D_F1] = p[P_B] * x[2] + p[P_FC] * math.tanh(x[2] / vs)
+    d[D_F2] = p[P_B + 1] * x[3] + p[P_FC + 1] * math.tanh(x[3] / vs)
+
+
+@nb.njit(cache=True, inline="always")
+def hipknee_kinematics(p, q1, q2, out, o):
+    """Ankle position [m] (x forward, y up, hip at the origin) and Jacobian in hip/knee-flexion
+    coordinates (knee flexion q2 turns the shank back: the arm's angle is −q2), layout KIN."""
+    planar_kinematics(p, q1, -q2, out, o)
+    out[o + K_J12] = -out[o + K_J12]
+    out[o + K_J22] = -out[o + K_J22]
 
 
 @nb.njit(cache=True, inline="always")
 def hipknee_deriv(p, x, u, tau_h, d, dx):
     """ẋ of eq. (14) (τ_dis = 0): M q̈ = τ_act + τ_h − C q̇ − G − f(q̇)."""
-    r1 = u[0] + tau_h[0] - d[3] * x[2] - d[4] * x[3] - d[7] - d[9]
-    r2 = u[1] + tau_h[1] - d[5] * x[2] - d[6] * x[3] - d[8] - d[10]
-    det = d[0] * d[2] - d[1] * d[1]
+    r1 = u[0] + tau_h[0] - d[D_C11] * x[2] - d[D_C12] * x[3] - d[D_G1] - d[D_F1]
+    r2 = u[1] + tau_h[1] - d[D_C21] * x[2] - d[D_C22] * x[3] - d[D_G2] - d[D_F2]
+    det = d[D_M11] * d[D_M22] - d[D_M12] * d[D_M12]
     dx[0] = x[2]
     dx[1] = x[3]
-    dx[2] = (d[2] * r1 - d[1] * r2) / det
-    dx[3] = (d[0] * r2 - d[1] * r1) / det
+    dx[2] = (d[D_M22] * r1 - d[D_M12] * r2) / det
+    dx[3] = (d[D_M11] * r2 - d[D_M12] * r1) / det
 
 
-class HipKneeRobot:
+class HipKneeRobot(Robot):
     """The hip–knee robot with the subject's leg strapped to it (plant of Xu 2023).
 
     Parameters
@@ -180,7 +192,7 @@ class HipKneeRobot:
     n_dof = 2
     nx = NX
     state_names = ("q1", "q2", "qd1", "qd2")
-    n_dyn = N_DYN
+    offers = frozenset({"dynamics", "friction", "kinematics"})
     n_model_params = N_PACKED
     sensor_limits_default = (50.0, 200.0)
     #: the leg's range of motion (hip −20…120°, knee 0…140°; Roaas & Andersson 1982, Soucie et al. 2011)
@@ -235,6 +247,23 @@ class HipKneeRobot:
     def dynamics_kernel(self):
         return hipknee_dynamics
 
+    @property
+    def kinematics_kernel(self):
+        """:func:`hipknee_kinematics` (the ankle, as :meth:`forward_kinematics`'s second point)."""
+        return hipknee_kinematics
+
+    def jacobian(self, q) -> np.ndarray:
+        """∂(ankle)/∂q in hip/knee-flexion coordinates, (..., 2, 2)."""
+        q = np.asarray(q, float)
+        a, b = self.links()
+        th, sh = q[..., 0], q[..., 0] - q[..., 1]
+        J = np.empty(q.shape[:-1] + (2, 2))
+        J[..., 0, 0] = a.length * np.cos(th) + b.length * np.cos(sh)
+        J[..., 0, 1] = -b.length * np.cos(sh)
+        J[..., 1, 0] = a.length * np.sin(th) + b.length * np.sin(sh)
+        J[..., 1, 1] = -b.length * np.sin(sh)
+        return J
+
     def initial_state(self, q0: np.ndarray, qd0: np.ndarray, packed: np.ndarray) -> np.ndarray:
         return np.concatenate([q0, qd0], axis=1)
 
@@ -243,9 +272,9 @@ class HipKneeRobot:
         """M (2,2), C (2,2), G (2,) and friction f (2,) at (q, q̇) in hip/knee-flexion coordinates."""
         d = np.empty(N_DYN)
         hipknee_dynamics(self.packed(), np.r_[np.asarray(q, float), np.asarray(qd, float)], d)
-        M = np.array([[d[0], d[1]], [d[1], d[2]]])
-        C = np.array([[d[3], d[4]], [d[5], d[6]]])
-        return M, C, d[7:9].copy(), d[9:11].copy()
+        M = np.array([[d[D_M11], d[D_M12]], [d[D_M12], d[D_M22]]])
+        C = np.array([[d[D_C11], d[D_C12]], [d[D_C21], d[D_C22]]])
+        return M, C, d[D_G1:D_G2 + 1].copy(), d[D_F1:D_F2 + 1].copy()
 
     def inverse_dynamics(self, q, qd, qdd, *, friction: bool = True) -> np.ndarray:
         """τ = M q̈ + C q̇ + G (+ f) along a trajectory; arrays (T, 2) → (T, 2) [N m]."""
@@ -255,10 +284,12 @@ class HipKneeRobot:
         d = np.empty(N_DYN)
         for k in range(q.shape[0]):
             hipknee_dynamics(p, np.r_[q[k], qd[k]], d)
-            out[k, 0] = d[0] * qdd[k, 0] + d[1] * qdd[k, 1] + d[3] * qd[k, 0] + d[4] * qd[k, 1] + d[7]
-            out[k, 1] = d[1] * qdd[k, 0] + d[2] * qdd[k, 1] + d[5] * qd[k, 0] + d[6] * qd[k, 1] + d[8]
+            out[k, 0] = (d[D_M11] * qdd[k, 0] + d[D_M12] * qdd[k, 1] + d[D_C11] * qd[k, 0] + d[D_C12] * qd[k, 1]
+                         + d[D_G1])
+            out[k, 1] = (d[D_M12] * qdd[k, 0] + d[D_M22] * qdd[k, 1] + d[D_C21] * qd[k, 0] + d[D_C22] * qd[k, 1]
+                         + d[D_G2])
             if friction:
-                out[k] += d[9:11]
+                out[k] += d[D_F1:D_F2 + 1]
         return out
 
     def forward_kinematics(self, q) -> np.ndarray:

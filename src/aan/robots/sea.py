@@ -57,7 +57,9 @@ import numpy as np
 
 from .._validate import choice, nonnegative, positive
 from ..sim.safety import WorkspaceLimits
-from .arm2 import N_MCG, N_PARAMS, Arm2, Arm2Params, mcg
+from ..sim.components import Robot
+from ..sim.layout import D_C11, D_C12, D_C21, D_C22, D_G1, D_G2, D_M11, D_M12, D_M22
+from .arm2 import N_MCG, N_PARAMS, Arm2, Arm2Params, mcg, planar_kinematics
 
 #: Han 2023 Table I links; no inertias or centres of mass are given, so the links are
 #: taken as uniform rods (lc = l/2, I = m l²/12) in a horizontal plane (g = 0).
@@ -160,26 +162,26 @@ def sea_deriv(p, x, u_r, tau_h, d, dx):
     m2 = u_r[1] + kt * (u_r[1] - z2) - kf * (x[7] - x[3])
     m1 = min(max(m1, -umax), umax)
     m2 = min(max(m2, -umax), umax)
-    r1 = z1 + tau_h[0] - d[3] * x[2] - d[4] * x[3] - d[7]
-    r2 = z2 + tau_h[1] - d[5] * x[2] - d[6] * x[3] - d[8]
-    det = d[0] * d[2] - d[1] * d[1]
+    r1 = z1 + tau_h[0] - d[D_C11] * x[2] - d[D_C12] * x[3] - d[D_G1]
+    r2 = z2 + tau_h[1] - d[D_C21] * x[2] - d[D_C22] * x[3] - d[D_G2]
+    det = d[D_M11] * d[D_M22] - d[D_M12] * d[D_M12]
     dx[0] = x[2]
     dx[1] = x[3]
-    dx[2] = (d[2] * r1 - d[1] * r2) / det
-    dx[3] = (d[0] * r2 - d[1] * r1) / det
+    dx[2] = (d[D_M22] * r1 - d[D_M12] * r2) / det
+    dx[3] = (d[D_M11] * r2 - d[D_M12] * r1) / det
     dx[4] = x[6]
     dx[5] = x[7]
     dx[6] = (m1 - z1) / J
     dx[7] = (m2 - z2) / J
 
 
-class SEAArm2:
+class SEAArm2(Robot):
     """The SEA-driven 2-link arm: links (:class:`Arm2Params`) plus one SEA per joint."""
 
     n_dof = 2
     nx = NX
     state_names = ("q1", "q2", "qd1", "qd2", "th1", "th2", "thd1", "thd2")
-    n_dyn = N_MCG
+    offers = frozenset({"dynamics", "kinematics"})
     n_model_params = N_PARAMS
     #: a human upper limb braced to the arm: one turn either way and 4π rad/s (720 °/s, several times the
     #: fastest reaching) are far past any stop or speed of it; the reproductions stay within
@@ -207,6 +209,24 @@ class SEAArm2:
     def dynamics_kernel(self):
         return sea_dynamics
 
+    @property
+    def kinematics_kernel(self):
+        """The links' :func:`aan.robots.arm2.planar_kinematics`."""
+        return planar_kinematics
+
+    @property
+    def torque_limits(self) -> tuple[float, float]:
+        """|u| the motors deliver per joint [N m] (Table I)."""
+        return (self.sea.torque_limit, self.sea.torque_limit)
+
+    def forward_kinematics(self, q) -> np.ndarray:
+        """End point [x, y] [m] of the links (:meth:`aan.robots.Arm2.forward_kinematics`)."""
+        return Arm2(self.links).forward_kinematics(q)
+
+    def jacobian(self, q) -> np.ndarray:
+        """∂x/∂q of the links, (..., 2, 2)."""
+        return Arm2(self.links).jacobian(q)
+
     def initial_state(self, q0: np.ndarray, qd0: np.ndarray, packed: np.ndarray) -> np.ndarray:
         """[q, q̇, θ, θ̇] at rest in the springs: θ = q + G(q)/k (preloaded against gravity), θ̇ = q̇."""
         B = q0.shape[0]
@@ -216,7 +236,7 @@ class SEAArm2:
         d = np.empty(N_MCG)
         for b in range(B):
             mcg(packed[b], q0[b, 0], q0[b, 1], 0.0, 0.0, d)
-            x[b, 4:6] = q0[b] + d[7:9] / packed[b, P_K]
+            x[b, 4:6] = q0[b] + d[D_G1:D_G2 + 1] / packed[b, P_K]
         x[:, 6:8] = qd0
         return x
 

@@ -4,6 +4,12 @@ Every part is a small object that owns frozen parameters and hands the engine
 (a) ``@njit`` kernels and (b) a packed parameter array, shape ``(P,)`` for one
 value shared by the batch or ``(B, P)`` for one row per robot. The engine never
 looks inside a part; parts never look at each other.
+
+A :class:`Robot` states what it *offers* and a :class:`Controller` what it *needs*
+(:data:`aan.sim.layout.CAPABILITIES`); :func:`check_compatible` compares the two before
+anything compiles. Memory is declared, not numbered: the dynamics cache ``d`` follows
+:data:`aan.sim.layout.DYN`, a controller's scratch row its :attr:`Controller.scratch`
+layout, and batch-wide tables go in its static block (:meth:`Controller.static_packed`).
 """
 
 from __future__ import annotations
@@ -11,13 +17,100 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
+import math
+
 import numba as nb
 import numpy as np
 
+from .._validate import ConfigError
+from .layout import CAPABILITIES, N_DYN, NONE, Layout
+
 
 @nb.njit(cache=True, inline="always")
-def zdot_none(pc, x, oz, u, d, dx, w):
+def zdot_none(pc, pst, x, oz, u, d, dx, w):
     """The ``zdot`` kernel of a controller without internal states (nz = 0)."""
+
+
+class Robot(ABC):
+    """A planar 2-DOF serial chain driven by joint torques (an SEA arm through its inner loop).
+
+    A robot declares:
+
+    * its state layout: ``nx`` entries named ``state_names``, with [q, q̇] first (an SEA adds θ, θ̇);
+    * the dynamics it fills into the per-stage cache ``d`` (:data:`aan.sim.layout.DYN`) with
+      :attr:`dynamics_kernel`: M, C, G always, and the friction torque when ``"friction"`` is in
+      :attr:`offers`;
+    * planar kinematics when ``"kinematics"`` is in :attr:`offers`: :attr:`kinematics_kernel`
+      ``kin(p, q1, q2, out, o)`` writes the end point and Jacobian (:data:`aan.sim.layout.KIN`) at
+      ``out[o:]``, consistent with :meth:`forward_kinematics` and :meth:`jacobian`;
+    * limits: :attr:`workspace_limits` (position, velocity; a run stops beyond them) and
+      :attr:`torque_limits` (what the actuators can deliver per joint [N m]; ∞ when the paper
+      states none).
+
+    ``packed()`` is the kernels' parameter row; its first :attr:`n_model_params` entries are what
+    the dynamics and kinematics kernels read, and a controller's model of the robot has exactly those.
+    """
+
+    n_dof: int = 2
+    nx: int = 4
+    state_names: tuple[str, ...] = ("q1", "q2", "qd1", "qd2")
+    offers: frozenset = frozenset({"dynamics"})
+    n_model_params: int = 0
+    torque_limits: tuple[float, float] = (math.inf, math.inf)
+    workspace_limits = None
+
+    @property
+    @abstractmethod
+    def kernel(self):
+        """``deriv(p, x, u, tau_h, d, dx)``: ẋ of the plant given d = dynamics(p, x)."""
+
+    @property
+    @abstractmethod
+    def dynamics_kernel(self):
+        """``dynamics(p, x, d)``: M, C, G (and friction) at x into d (:data:`aan.sim.layout.DYN`)."""
+
+    @property
+    def kinematics_kernel(self):
+        """``kin(p, q1, q2, out, o)`` (robots offering ``"kinematics"``)."""
+        raise ConfigError(f"{type(self).__name__} offers no planar kinematics")
+
+    @abstractmethod
+    def packed(self) -> np.ndarray:
+        """Parameter row, (P,)."""
+
+    def initial_state(self, q0: np.ndarray, qd0: np.ndarray, packed: np.ndarray) -> np.ndarray:
+        """The plant state at a trial start, (B, nx), from q0, q̇0 (B, n_dof) and packed rows (B, P)."""
+        return np.concatenate([q0, qd0], axis=1)
+
+    def model_dynamics(self, model_packed: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """d (:data:`aan.sim.layout.DYN`, without kinematics) at each state x (B, nx) with a model's
+        parameters (P,) or (B, P), in numpy (for trial-start computations, not the loop)."""
+        x = np.atleast_2d(np.asarray(x, float))
+        pm = np.broadcast_to(np.atleast_2d(np.asarray(model_packed, float)), (x.shape[0], self.n_model_params))
+        out = np.zeros((x.shape[0], N_DYN))
+        for b in range(x.shape[0]):
+            self.dynamics_kernel(np.ascontiguousarray(pm[b]), np.ascontiguousarray(x[b]), out[b])
+        return out
+
+
+def check_compatible(robot, controller, patient=None) -> None:
+    """Raise a one-line :class:`ConfigError` naming what ``controller`` needs and ``robot`` lacks."""
+    offers = frozenset(getattr(robot, "offers", ("dynamics",)))
+    needs = frozenset(getattr(controller, "needs", ()))
+    unknown = sorted(needs - set(CAPABILITIES))
+    if unknown:
+        raise ConfigError(f"{type(controller).__name__} needs {unknown}, not a capability "
+                          f"(known: {', '.join(CAPABILITIES)})")
+    missing = sorted(needs - offers)
+    if missing:
+        raise ConfigError(f"{type(controller).__name__} needs {' and '.join(repr(m) for m in missing)}, which "
+                          f"{type(robot).__name__} does not offer (it offers {', '.join(sorted(offers))})")
+    if controller.nu != robot.n_dof:
+        raise ConfigError(f"{type(controller).__name__} commands {controller.nu} joint torques; "
+                          f"{type(robot).__name__} has {robot.n_dof} joints")
+    if patient is not None and getattr(patient, "n_dof", robot.n_dof) != robot.n_dof:
+        raise ConfigError(f"{type(patient).__name__} acts on {patient.n_dof} joints; "
+                          f"{type(robot).__name__} has {robot.n_dof}")
 
 
 class Patient(ABC):
@@ -82,8 +175,18 @@ class Adapter(ABC):
 
 
 class Controller(ABC):
-    """A control law: compiled per-step kernels plus a per-trial adapter."""
+    """A control law: compiled per-step kernels plus a per-trial adapter.
 
+    It declares what it needs of the robot (:attr:`needs`, checked by :func:`check_compatible`),
+    its scratch row (:attr:`scratch`, a :class:`~aan.sim.layout.Layout`; the engine sizes the row
+    from it and zeroes it at every trial start) and, beside its per-robot parameter row, a static
+    block shared by the whole batch (:meth:`static_packed`), passed to the kernels once.
+    """
+
+    #: capabilities of the robot the law reads (``"kinematics"``; ``"dynamics"`` is always there)
+    needs: frozenset = frozenset()
+    #: the scratch row's layout (persistent within a trial, zeroed at its start)
+    scratch: Layout = NONE
     #: number of internal (integrated) states, e.g. an observer
     nz: int = 0
     #: size of the learned profile stored per trial on the step grid (0 = none)
@@ -97,19 +200,27 @@ class Controller(ABC):
     def kernels(self):
         """(law, zdot) kernels:
 
-        ``law(pc, t, x, oz, r, tau_meas, prof_prev, d, u, sig, prof_out, w)`` and
-        ``zdot(pc, x, oz, u, d, dx, w)``, where ``d`` is the model dynamics at x and
-        the controller's own states are x[oz:oz+nz] (zdot writes dx[oz:oz+nz]).
+        ``law(pc, pst, t, trial, x, oz, r, tau_meas, prof_prev, d, u, sig, prof_out, w)`` and
+        ``zdot(pc, pst, x, oz, u, d, dx, w)``: ``pc`` the robot's parameter row, ``pst`` the static
+        block, ``trial`` the trial index (float), ``d`` the model dynamics at x
+        (:data:`aan.sim.layout.DYN`), ``w`` the scratch row (:attr:`scratch`); the controller's own
+        states are x[oz:oz+nz] (zdot writes dx[oz:oz+nz]).
         """
 
-    @abstractmethod
-    def model_packed(self) -> np.ndarray:
-        """Packed parameters of the controller's own robot model, (P,) or (B, P).
+    def model_packed(self) -> np.ndarray | None:
+        """Packed parameters of the controller's own robot model, (P,) or (B, P); ``None`` (default)
+        means an exact model: the robot's own parameters.
 
         The engine evaluates the robot's dynamics kernel with them once per RK4
         stage and hands the result to the law; when they equal the plant's, the
         plant reuses the same evaluation.
         """
+        model = getattr(self, "model", None)
+        return None if model is None else model.packed()
+
+    def static_packed(self) -> np.ndarray:
+        """The static block shared by the whole batch (tables), (S,); default empty."""
+        return np.zeros(0)
 
     @abstractmethod
     def adapter(self, batch: int) -> Adapter:
@@ -119,8 +230,9 @@ class Controller(ABC):
         """Profile used as 'the previous trial' in trial 1, shape (B, n_profile)."""
         return np.zeros((batch, self.n_profile))
 
-    def initial_z(self, x_plant: np.ndarray, z_prev: np.ndarray | None) -> np.ndarray:
-        """Internal states at a trial start, (B, nz), given the plant state (B, nxp)."""
+    def initial_z(self, x_plant: np.ndarray, z_prev: np.ndarray | None, model_d: np.ndarray) -> np.ndarray:
+        """Internal states at a trial start, (B, nz), given the plant state (B, nxp), the states at the
+        previous trial's end (or None) and the model dynamics at x_plant (B, N_DYN)."""
         return np.zeros((x_plant.shape[0], self.nz))
 
     def result_meta(self) -> dict:

@@ -17,8 +17,8 @@ import numpy as np
 
 from .._validate import ConfigError, choice, positive
 from ..provenance import provenance
-from .components import Controller, Patient, Reference, TrialSummary
-from .kernel import build_trial_kernel
+from .components import Controller, Patient, Reference, TrialSummary, check_compatible
+from .kernel import build_trial_kernel, kin_none
 from .result import SimulationResult
 from .safety import COUNTER_NAMES, N_COUNTERS, SafetyConfig
 
@@ -175,6 +175,16 @@ def _broadcast(arrays: dict[str, np.ndarray]) -> int:
     return next(iter(sizes.values()), 1)
 
 
+def trial_kernel(robot, patient: Patient, reference: Reference, controller: Controller, *, zoh: bool = False):
+    """The compiled trial loop of this combination of parts and its number of signals (see
+    :func:`aan.sim.kernel.build_trial_kernel`; cached per combination for the process)."""
+    law, zdot = controller.kernels
+    kin = robot.kinematics_kernel if "kinematics" in controller.needs else kin_none
+    return build_trial_kernel(robot.dynamics_kernel, robot.kernel, patient.kernel, reference.kernel, law, zdot,
+                              robot.nx, robot.n_dof, controller.nz, controller.nu, len(controller.signal_names),
+                              controller.n_profile, bool(zoh), kinematics=kin, n_scratch=controller.scratch.size)
+
+
 def simulate(robot, patient: Patient, reference: Reference, controller: Controller, *,
              q0, qd0, options: SimOptions = SimOptions(), safety: SafetyConfig = SafetyConfig(),
              robot_params=None, progress=None, workspace: Workspace | None = None) -> SimulationResult:
@@ -194,6 +204,7 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
     workspace : Workspace, optional
         Reuse learned-profile buffers across calls (see :class:`Workspace`).
     """
+    check_compatible(robot, controller, patient)
     n = robot.n_dof
     nxp = robot.nx
     arrays = {
@@ -215,17 +226,29 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
     pw = np.ascontiguousarray(safety.workspace_packed(robot), dtype=float)
 
     n_model = robot.n_model_params
-    pm = _batched("controller model params", controller.model_packed(), n_model)
-    pm = _rows(pm, pm.shape[0])
+    pm_given = controller.model_packed()
+    if pm_given is None:
+        # an exact model: the robot's own parameters (one evaluation per stage serves both)
+        pm = _rows(arrays["robot"][:, :n_model], arrays["robot"].shape[0])
+    else:
+        pm = np.asarray(pm_given, dtype=float)
+        if pm.shape[-1] != n_model:
+            raise ConfigError(f"{type(controller).__name__}'s model has {pm.shape[-1]} parameters; "
+                              f"{type(robot).__name__}'s dynamics read {n_model} (a model of another robot?)")
+        pm = _batched("controller model params", pm, n_model)
+        pm = _rows(pm, pm.shape[0])
+    pst = np.ascontiguousarray(np.atleast_1d(np.asarray(controller.static_packed(), dtype=float)))
+    if pst.ndim != 1:
+        raise ConfigError(f"{type(controller).__name__}.static_packed() must be 1-D, got shape {pst.shape}")
+    if pst.size == 0:
+        pst = np.zeros(1)
+    elif not np.all(np.isfinite(pst)):
+        raise ConfigError(f"{type(controller).__name__}'s static block contains non-finite values")
     # one dynamics evaluation per stage serves plant and controller when the model is exact
     # (the dynamics kernel reads the first n_model entries of the plant's parameters)
     shared = np.all(pm == arrays["robot"][:, :n_model], axis=1)  # (1,) or (B,) by broadcasting
 
-    law, zdot = controller.kernels
-    run_trial, ns = build_trial_kernel(
-        robot.dynamics_kernel, robot.kernel, patient.kernel, reference.kernel, law, zdot,
-        nxp, n, robot.n_dyn, controller.nz, nu, len(controller.signal_names), controller.n_profile,
-        options.control == "zoh")
+    run_trial, ns = trial_kernel(robot, patient, reference, controller, zoh=options.control == "zoh")
     names = (tuple(robot.state_names) + tuple(f"tau_h{j + 1}" for j in range(n))
              + tuple(f"u{j + 1}" for j in range(nu)) + tuple(controller.signal_names))
     assert len(names) == ns
@@ -247,14 +270,16 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
     records: list[dict[str, np.ndarray]] = []
     counters_all, status_all, steps_all, traces, trace_trials = [], [], [], [], []
     x_start = arrays["x0"].copy()
-    z = controller.initial_z(x_start, None)
+    # the model dynamics at the trial start, for controllers with states (an observer's p̂ = M q̇)
+    model_d = (lambda x: robot.model_dynamics(pm, x)) if controller.nz else (lambda x: None)
+    z = controller.initial_z(x_start, None, model_d(x_start))
     n_rec = N // options.record_every + 1 if options.record_every else 0
     for i in range(options.trials):
         pc, rec_vals = adapter.before_trial(i, history)
         pc = _rows(_batched("controller params", pc), B)
         if i > 0:
             x_start = arrays["x0"].copy() if options.reset else history[-1].x_end[:, :nxp].copy()
-            z = controller.initial_z(x_start, history[-1].x_end[:, nxp:])
+            z = controller.initial_z(x_start, history[-1].x_end[:, nxp:], model_d(x_start))
         xz = np.ascontiguousarray(np.concatenate([x_start, z], axis=1))
         keep = options.records(i)
         rec = np.zeros((B, n_rec, ns)) if keep else np.zeros((B, 1, ns))
@@ -266,7 +291,7 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
         n_samples = np.zeros(B, dtype=np.int64)
         x_end = np.zeros_like(xz)
         prev_step = 1 if prev.shape[1] > 1 else 0
-        run_trial(xz, arrays["robot"], pm, shared, arrays["patient"], arrays["reference"], pc, ps, pw, prev,
+        run_trial(xz, arrays["robot"], pm, shared, arrays["patient"], arrays["reference"], pc, pst, ps, pw, prev,
                   prev_step,
                   cur,
                   i, options.dt, N, options.control_every,

@@ -12,14 +12,19 @@ Kernel ABI (all arrays float64, 1-D rows of the batch; kernels allocate nothing)
 * plant   ``deriv(pp, x, u, tau_h, d, dx)``   writes dx[:nxp], given d = dynamics(pp, x)
 * patient ``torque(ph, t, trial, x, tau_h)``  t is the phase in the trial [s]
 * reference ``ref(pref, t, r)``               r = [q_d(n), q̇_d(n), q̈_d(n)]
-* controller ``law(pc, t, x, oz, r, tau_meas, prof_prev, d, u, sig, prof_out, w)``
-  and ``zdot(pc, x, oz, u, d, dx, w)`` for its internal states x[oz:oz+nz]
+* kinematics ``kin(p, q1, q2, d, o)``      planar end point and Jacobian into d[o:] (only for a
+  controller that needs ``"kinematics"``: at the state into ``D_KIN``, at the reference into ``D_KIN_REF``)
+* controller ``law(pc, pst, t, trial, x, oz, r, tau_meas, prof_prev, d, u, sig, prof_out, w)``
+  and ``zdot(pc, pst, x, oz, u, d, dx, w)`` for its internal states x[oz:oz+nz]
   (``oz = nxp``; zdot writes dx[oz:oz+nz]),
-  given d = dynamics(pm, x) with the controller's model parameters pm
+  given d = dynamics(pm, x) with the controller's model parameters pm, ``pst`` the controller's
+  static block (one for the batch) and ``trial`` the trial index
 
-The dynamics are evaluated once per RK4 stage; when the controller's model
-equals the plant (``shared``), one evaluation serves both (trig dominates the
-cost of a step). ``w`` is per-robot scratch (length :data:`N_SCRATCH`).
+``d`` follows :data:`aan.sim.layout.DYN` and is zeroed once per robot, so a field the robot
+does not fill (friction) reads 0. The dynamics are evaluated once per RK4 stage; when the
+controller's model equals the plant (``shared``), one evaluation serves both (trig dominates
+the cost of a step). ``w`` is the controller's scratch row, sized from its declared layout
+(``n_scratch``) and zeroed at every trial start.
 """
 
 from __future__ import annotations
@@ -30,9 +35,9 @@ import math
 import numba as nb
 
 from ._stack import stack_array
+from .layout import D_KIN, D_KIN_REF, N_DYN
 from .safety import C_SENSOR_HOLD, hold_command, inside_workspace, limit_command, sensors_ok
 
-N_SCRATCH = 64
 #: Result of a robot's trial in ``status``: 0 ok, 1 diverged (state became non-finite),
 #: 2 out of workspace (finite state beyond the robot's declared workspace, see ``WorkspaceLimits``).
 #: Either stops that robot's trial at the step it happened.
@@ -47,16 +52,23 @@ def fill(a, v):
         a[j] = v
 
 
+@nb.njit(cache=True, inline="always")
+def kin_none(p, q1, q2, d, o):
+    """The kinematics kernel of a loop whose controller needs none (never called)."""
+
+
 @functools.lru_cache(maxsize=None)
 def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_law, ctrl_zdot,
-                       nxp: int, n_dof: int, n_dyn: int, nz: int, nu: int, ncs: int, nprof: int, zoh: bool,
-                       parallel: bool = True):
+                       nxp: int, n_dof: int, nz: int, nu: int, ncs: int, nprof: int, zoh: bool,
+                       parallel: bool = True, kinematics=kin_none, n_scratch: int = 1):
     """Compose and compile the trial loop for one combination of component kernels.
 
     Parameters are compile-time constants of the loop; the numeric parameters of
     every component are runtime arrays, so changing a value never recompiles.
     """
     nx = nxp + nz
+    has_kin = kinematics is not kin_none
+    n_w = max(int(n_scratch), 1)
     # signal layout: [x_plant (nxp) | tau_h (n_dof) | u (nu) | controller signals (ncs)]
     o_th = nxp
     o_u = nxp + n_dof
@@ -71,7 +83,7 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
     n_acc = 2 * ns
 
     @nb.njit(cache=False, inline="always")
-    def evaluate(t, trial, xs, pprev, pp, pm, shared, ph, pref, pc, ps, u_last, budget, do_ctrl,
+    def evaluate(t, trial, xs, pprev, pp, pm, shared, ph, pref, pc, pst, ps, u_last, budget, do_ctrl,
                  dx, u, cs, pout, w, dp, dm, r, th, counters):
         """One right-hand-side evaluation: patient, (controller + safety), plant, observer.
 
@@ -84,17 +96,24 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
         if not shared:
             dynamics(pm, xs, dm)
         reference(pref, t, r)
+        if has_kin and do_ctrl:
+            if shared:
+                kinematics(pp, xs[0], xs[1], dp, D_KIN)
+                kinematics(pp, r[0], r[1], dp, D_KIN_REF)
+            else:
+                kinematics(pm, xs[0], xs[1], dm, D_KIN)
+                kinematics(pm, r[0], r[1], dm, D_KIN_REF)
         patient_torque(ph, t, trial, xs, th)
         if do_ctrl:
             if sensors_ok(ps, nu, xs, n_dof, th):
-                ctrl_law(pc, t, xs, nxp, r, th, pprev, dp if shared else dm, u, cs, pout, w)
+                ctrl_law(pc, pst, t, trial, xs, nxp, r, th, pprev, dp if shared else dm, u, cs, pout, w)
             else:
                 counters[C_SENSOR_HOLD] += 1
                 hold_command(ps, nu, u_last, u)
             limit_command(ps, nu, u, u_last, budget, counters)
         plant_deriv(pp, xs, u, th, dp, dx)
         if has_z and not zoh:
-            ctrl_zdot(pc, xs, nxp, u, dp if shared else dm, dx, w)
+            ctrl_zdot(pc, pst, xs, nxp, u, dp if shared else dm, dx, w)
 
     @nb.njit(cache=False, inline="always")
     def accumulate(k, rec_every, b, sig, acc, rec, do_rec):
@@ -109,7 +128,7 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
                 rec[b, i, j] = sig[j]
 
     @nb.njit(parallel=parallel, cache=False)
-    def run_trial(x0, pp, pm, shared, ph, pref, pc, ps, pw, prev, prev_step, cur, trial, dt, n_steps, ctrl_every,
+    def run_trial(x0, pp, pm, shared, ph, pref, pc, pst, ps, pw, prev, prev_step, cur, trial, dt, n_steps, ctrl_every,
                   rec_every, rec, sums, sumsq, final, counters, status, n_samples, x_end):
         B = x0.shape[0]
         do_rec = rec_every > 0
@@ -137,12 +156,12 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
             cs = stack_array(n_cs)
             pout = stack_array(n_pf)
             pprev = stack_array(n_pf)
-            w = stack_array(N_SCRATCH)
-            dp = stack_array(n_dyn)
-            dm = stack_array(n_dyn)
+            w = stack_array(n_w)
+            dp = stack_array(N_DYN)
+            dm = stack_array(N_DYN)
             for j in range(nx):
                 x[j] = x0[b, j]
-            for a in (dx, zd, kk, u, u_last, sig, acc, cs, pout, pprev, w):
+            for a in (dx, zd, kk, u, u_last, sig, acc, cs, pout, pprev, w, dp, dm):
                 fill(a, 0.0)
             # parameter arrays have one row per robot, or a single row shared by the batch
             pmb = pm[b * s_pm]
@@ -181,7 +200,7 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
                         do_ctrl = not zoh
                         ts = t + h
                         budget = h
-                    evaluate(ts, fk, xs, pprev, ppb, pmb, shb, phb, prefb, pcb, psb, u_last, budget,
+                    evaluate(ts, fk, xs, pprev, ppb, pmb, shb, phb, prefb, pcb, pst, psb, u_last, budget,
                              do_ctrl, dx, u, cs, pout, w, dp, dm, r, th, cnt)
                     o = st * nx
                     for j in range(nx):
@@ -207,7 +226,8 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
                             break
                         if zoh and has_z and do_ctrl:
                             # device-style discrete observer update at the control instants
-                            ctrl_zdot(pcb, x, nxp, u, dm, zd, w)
+                            # (stage 0 just evaluated the dynamics at x: dp when the model is the plant)
+                            ctrl_zdot(pcb, pst, x, nxp, u, dp if shb else dm, zd, w)
                             hc = ctrl_every * dt
                             for j in range(nz):
                                 x[nxp + j] += hc * zd[nxp + j]

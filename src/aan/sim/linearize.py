@@ -11,11 +11,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from .layout import D_KIN, D_KIN_REF, N_DYN
+
 
 def closed_loop_rhs(robot, patient, reference, controller, pc: np.ndarray, *, prof_prev=None, trial: int = 0):
     """``f(t, x) -> ẋ`` of the closed loop for one robot, with controller parameters ``pc``."""
     pp = np.ascontiguousarray(np.atleast_2d(robot.packed())[0], dtype=float)
-    pm = np.ascontiguousarray(np.atleast_2d(controller.model_packed())[0], dtype=float)
+    model = controller.model_packed()
+    pm = pp[:robot.n_model_params] if model is None else np.atleast_2d(model)[0]
+    pm = np.ascontiguousarray(pm, dtype=float)
+    pst = np.ascontiguousarray(np.atleast_1d(np.asarray(controller.static_packed(), dtype=float)))
+    pst = pst if pst.size else np.zeros(1)
+    kin = robot.kinematics_kernel if "kinematics" in controller.needs else None
     ph = np.ascontiguousarray(np.atleast_2d(patient.packed())[0], dtype=float)
     pref = np.ascontiguousarray(np.atleast_2d(reference.packed())[0], dtype=float)
     pc = np.ascontiguousarray(pc, dtype=float)
@@ -26,22 +33,25 @@ def closed_loop_rhs(robot, patient, reference, controller, pc: np.ndarray, *, pr
 
     def f(t: float, x: np.ndarray) -> np.ndarray:
         x = np.ascontiguousarray(x, dtype=float)
-        d = np.empty(robot.n_dyn)
-        dm = np.empty(robot.n_dyn)
+        d = np.zeros(N_DYN)
+        dm = np.zeros(N_DYN)
         robot.dynamics_kernel(pp, x, d)
         robot.dynamics_kernel(pm, x, dm)
         r = np.empty(3 * n)
         reference.kernel(pref, t, r)
+        if kin is not None:
+            kin(pm, x[0], x[1], dm, D_KIN)
+            kin(pm, r[0], r[1], dm, D_KIN_REF)
         th = np.empty(n)
         patient.kernel(ph, t, float(trial), x, th)
         u = np.empty(nu)
         sig = np.empty(max(len(controller.signal_names), 1))
         pout = np.empty(npf)
-        w = np.zeros(64)
-        law(pc, t, x, nxp, r, th, kprev, dm, u, sig, pout, w)
+        w = np.zeros(max(controller.scratch.size, 1))
+        law(pc, pst, t, float(trial), x, nxp, r, th, kprev, dm, u, sig, pout, w)
         dx = np.zeros(len(x))
         robot.kernel(pp, x, u, th, d, dx)
-        zdot(pc, x, nxp, u, dm, dx, w)
+        zdot(pc, pst, x, nxp, u, dm, dx, w)
         return dx
 
     return f
