@@ -417,3 +417,16 @@ def test_adapter_eta_is_the_cumulative_eq28_rate():
             assert rec["eta"][0] == pytest.approx(etas[i - 1], rel=1e-14)
             assert rec["L1"][0] == pytest.approx(2.0 * (1 + etas[i - 1]), rel=1e-14)
             assert rec["gamma"][0] == 0.0  # 0.1 <= |r_v| = 0.3 <= 0.5: ζ = 0
+
+
+def test_initial_gain_outside_the_bounds_is_clamped_and_counted():
+    """L0 = (12, 2) against L ∈ [0.5, 4.18] (the independent check's case: 12 against a derived 4.18): operation 1
+    runs with L = (4.18, 2), not 12, and the clamp is counted; an L0 inside the bounds is not touched."""
+    g = HanGains(L0=(12.0, 2.0), L_bounds=(0.5, 4.18))
+    pc, rec = HanController(gains=g).adapter(2).before_trial(0, [])
+    np.testing.assert_array_equal(pc[:, han2023.O_L:han2023.O_L + 2], [[4.18, 2.0]] * 2)
+    np.testing.assert_array_equal(rec["L1"], [4.18, 4.18])
+    np.testing.assert_array_equal(rec["clamps_L"], [1.0, 1.0])
+    pc, rec = HanController(gains=HanGains(L0=(2.0, 3.0), L_bounds=(0.5, 4.18))).adapter(1).before_trial(0, [])
+    np.testing.assert_array_equal(pc[0, han2023.O_L:han2023.O_L + 2], [2.0, 3.0])
+    assert rec["clamps_L"][0] == 0.0

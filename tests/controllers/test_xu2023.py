@@ -410,3 +410,24 @@ def test_window_table_holds_each_joints_mean_required_torque_over_its_waypoints(
         assert (row[xu2023.WF_JOINT], row[xu2023.WF_T0], row[xu2023.WF_N]) == (j, pytest.approx(t0, abs=1e-12), n)
         assert row[xu2023.WF_REQ] == pytest.approx((1.0 + j) * (t0 + (n - 1) * 0.01 / 2), rel=1e-12)
     np.testing.assert_allclose(ctrl.mean_required(), [4.0, 8.0], rtol=1e-12)
+
+
+def test_tables_live_in_the_static_block_not_in_each_robots_row():
+    """A 1000-robot batch with a 20 000-sample estimate table: the per-robot rows stay N_PC wide (the table
+    is in the static block once), and the law reads the table from there at the offset the row names."""
+    n = 20_000
+    est = TabulatedEstimate(1e-3, np.c_[np.linspace(0.0, 1.0, n), np.linspace(0.0, -2.0, n)])
+    ctrl = XuController(model=HipKneeRobot(), reference=Sinusoid(period=2.0), required_torque=zero_required,
+                        estimate=est, gains=XuGains(deformation=False, adapt=False))
+    pc, _ = ctrl.adapter(1000).before_trial(0, [])
+    assert pc.shape == (1000, xu2023.N_PC)
+    pst = ctrl.static_packed()
+    off = int(pc[0, xu2023.O_EST])
+    np.testing.assert_array_equal(pst[off:], est.packed())
+    law, _ = ctrl.kernels
+    u, sig = np.zeros(2), np.zeros(len(xu2023.SIGNALS))
+    law(pc[0], pst, 10.0, 0.0, X_HAND, 4, np.array([0.25, 0.7, 0.8, -0.2, 1.5, 2.0]), np.zeros(2), np.zeros(1),
+        D_HAND, u, sig, np.zeros(1), np.zeros(xu2023.SCRATCH.size))
+    # τ̂_h at t = 10 s is row 10 000 of the table: (10000/19999, −2·10000/19999)
+    s = dict(zip(xu2023.SIGNALS, sig))
+    np.testing.assert_allclose([s["tau_hat1"], s["tau_hat2"]], [1e4 / 19999, -2e4 / 19999], rtol=1e-12)

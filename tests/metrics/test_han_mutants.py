@@ -8,13 +8,14 @@ Oracle: a hand-built result (no simulation) in which signal k of robot b in tria
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from aan.metrics import han_trial_metrics
 from aan.sim import SimOptions, TrialSummary
 from aan.sim.result import SimulationResult
 from aan.sim.safety import COUNTER_NAMES
 
-NAMES = ("cart_err", "u_sq", "F_par", "F_perp_abs", "F_perp")
+NAMES = ("cart_err", "u1", "u2", "F_par", "F_perp_abs", "F_perp", "motor_u1", "motor_u2")
 
 
 def _result(trials=2, B=2):
@@ -37,5 +38,11 @@ def test_trials_are_numbered_from_one_and_the_default_robot_is_robot_zero():
     assert [r["trial"] for r in rows] == [1, 2]
     assert [r["cartesian_error_mean"] for r in rows] == [0.0, 100.0]      # robot 0: 100 i + 0
     assert [r["cartesian_rms"] for r in rows] == [0.25, 100.25]
-    assert [r["energy"] for r in rows] == [2.0, 202.0]                    # mean u_sq (100 i + 1) x T = 2 s
+    # ∫(u₁² + u₂²) dt of the applied command: (RMS(u₁)² + RMS(u₂)²) T with RMS = 100 i + k + 0.25, T = 2 s
+    assert [r["energy"] for r in rows] == [pytest.approx((1.25 ** 2 + 2.25 ** 2) * 2),
+                                           pytest.approx((101.25 ** 2 + 102.25 ** 2) * 2)]
+    # the SEA's motor input (signals 6, 7)
+    assert [r["energy_motor"] for r in rows] == [pytest.approx((6.25 ** 2 + 7.25 ** 2) * 2),
+                                                 pytest.approx((106.25 ** 2 + 107.25 ** 2) * 2)]
+    assert [r["r_tangential"] for r in rows] == [3.0, 103.0]
     assert rows[0]["L"] == [1.0, 3.0] and rows[0]["gamma"] == 0.5 and rows[0]["clamps_gamma"] == 0

@@ -126,6 +126,19 @@ class AdmittanceGains:
             raise ConfigError(f"min_scale must lie in (0, 1], got {self.min_scale}")
 
 
+class _AdmittanceAdapter(Adapter):
+    def before_trial(self, i, history):
+        g = self.ctrl.gains
+        scale = np.ones((self.batch, 2))
+        if self.ctrl.activation_level is not None and i > 0:
+            a = np.asarray(self.ctrl.activation_level(i - 1), float)
+            scale = np.clip(1.0 - g.emg_gain * np.broadcast_to(a, (self.batch, 2)), g.min_scale, 1.0)
+        pc = np.tile(self.ctrl.base_params(), (self.batch, 1))
+        pc[:, O_DD:O_DD + 2] *= scale
+        pc[:, O_KDD:O_KDD + 2] *= scale
+        return pc, {"admittance_scale1": scale[:, 0].copy(), "admittance_scale2": scale[:, 1].copy()}
+
+
 class AdmittanceController(Controller):
     """Admittance control with EMG-regulated admittance (Xu 2023's baseline).
 
@@ -140,6 +153,8 @@ class AdmittanceController(Controller):
     """
 
     nz = NZ
+    adapter_type = _AdmittanceAdapter
+    kernels = (admittance_law, admittance_zdot)
     signal_names = SIGNALS
     scratch = SCRATCH
 
@@ -151,30 +166,8 @@ class AdmittanceController(Controller):
     def __repr__(self):
         return f"AdmittanceController(gains={self.gains!r})"
 
-    @property
-    def kernels(self):
-        return admittance_law, admittance_zdot
-
     def base_params(self) -> np.ndarray:
         g = self.gains
         return np.concatenate([g.lam, g.KD, g.Md, g.Dd, g.Kd])
 
-    def adapter(self, batch):
-        return _AdmittanceAdapter(self, batch)
 
-
-class _AdmittanceAdapter(Adapter):
-    def __init__(self, ctrl: AdmittanceController, batch: int):
-        self.ctrl = ctrl
-        self.batch = batch
-
-    def before_trial(self, i, history):
-        g = self.ctrl.gains
-        scale = np.ones((self.batch, 2))
-        if self.ctrl.activation_level is not None and i > 0:
-            a = np.asarray(self.ctrl.activation_level(i - 1), float)
-            scale = np.clip(1.0 - g.emg_gain * np.broadcast_to(a, (self.batch, 2)), g.min_scale, 1.0)
-        pc = np.tile(self.ctrl.base_params(), (self.batch, 1))
-        pc[:, O_DD:O_DD + 2] *= scale
-        pc[:, O_KDD:O_KDD + 2] *= scale
-        return pc, {"admittance_scale1": scale[:, 0].copy(), "admittance_scale2": scale[:, 1].copy()}

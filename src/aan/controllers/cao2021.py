@@ -221,6 +221,25 @@ def stiffness_update(s, K_prev, w_i, w_prev, gamma):
     return stiffness_coefficient(w_i, gamma) * (np.outer(s, s) + w_prev * np.asarray(K_prev, float))
 
 
+class _CaoAdapter(Adapter):
+    def __init__(self, ctrl, batch):
+        super().__init__(ctrl, batch)
+        self.base = ctrl.base_params()
+        self.w_prev = None
+
+    def before_trial(self, i, history):
+        f = self.ctrl.factor
+        w = f.first(self.batch) if i == 0 else f.update(history[-1])
+        w = np.clip(np.asarray(w, float), 1e-9, 1 - 1e-9)
+        w_prev = w if self.w_prev is None else self.w_prev  # w_0 = w_1
+        c = stiffness_coefficient(w, self.ctrl.gamma)
+        pc = np.broadcast_to(self.base, (self.batch, N_PC)).copy()
+        pc[:, O_C] = c
+        pc[:, O_WPREV] = w_prev
+        self.w_prev = w
+        return pc, {"w": w, "c": c}
+
+
 class CaoController(Controller):
     """The iterative AAN controller of Cao 2021 (eqs. (3), (7), optionally (25)).
 
@@ -252,6 +271,8 @@ class CaoController(Controller):
     w_0 = w_1 for the first trial (eq. (7) needs w_{i−1}).
     """
 
+    adapter_type = _CaoAdapter
+    kernels = (cao_law, cao_zdot)
     signal_names = SIGNALS
 
     def __init__(self, *, factor: InteractionFactor | None = None, gamma: float = 0.01,
@@ -278,10 +299,6 @@ class CaoController(Controller):
                 f"stiffness_initial={self.stiffness_initial.tolist()}, s_source={self.s_source!r}, "
                 f"observer={self.observer!r})")
 
-    @property
-    def kernels(self):
-        return cao_law, cao_zdot
-
     def initial_profile(self, batch):
         K0 = self.stiffness_initial
         prof = np.zeros((batch, self.n_profile))
@@ -303,25 +320,4 @@ class CaoController(Controller):
             pc[O_OBS_P:] = self.observer.packed()
         return pc
 
-    def adapter(self, batch):
-        return _CaoAdapter(self, batch)
 
-
-class _CaoAdapter(Adapter):
-    def __init__(self, ctrl: CaoController, batch: int):
-        self.ctrl = ctrl
-        self.batch = batch
-        self.base = ctrl.base_params()
-        self.w_prev = None
-
-    def before_trial(self, i, history):
-        f = self.ctrl.factor
-        w = f.first(self.batch) if i == 0 else f.update(history[-1])
-        w = np.clip(np.asarray(w, float), 1e-9, 1 - 1e-9)
-        w_prev = w if self.w_prev is None else self.w_prev  # w_0 = w_1
-        c = stiffness_coefficient(w, self.ctrl.gamma)
-        pc = np.broadcast_to(self.base, (self.batch, N_PC)).copy()
-        pc[:, O_C] = c
-        pc[:, O_WPREV] = w_prev
-        self.w_prev = w
-        return pc, {"w": w, "c": c}

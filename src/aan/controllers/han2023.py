@@ -244,62 +244,9 @@ class HanGains:
         return cls(**LEARNING_RATES[rates], **kwargs)
 
 
-class HanController(Controller):
-    """Robot-level AAN controller of Han 2023 (eqs. (21)–(33)) for an SEA-driven arm.
-
-    Parameters
-    ----------
-    gains : HanGains
-    model : packed-parameter object of the robot's kind (``.packed()``), or None
-        The controller's model of the links; default (None) the robot's own parameters. The Han
-        scenarios pass Han's Table I links (:data:`aan.robots.sea.HAN_LINKS`), which do not know the
-        subject's hand mass.
-    J : float
-        Motor inertia in the reduced model (M + J), eq. (20) [kg m²].
-    """
-
-    n_profile = N_PROFILE
-    signal_names = SIGNALS
-    needs = frozenset({"kinematics"})
-    scratch = SCRATCH
-
-    def __init__(self, *, gains: HanGains | None = None, model=None, J: float = 0.1562):
-        self.gains = gains if gains is not None else HanGains()
-        self.model = model
-        self.J = positive("J", J)
-
-    def __repr__(self):
-        return f"HanController(gains={self.gains!r})"
-
-    def result_meta(self) -> dict:
-        """What the metrics must know of this controller (copied into ``SimulationResult.meta``): the
-        r^vertical reading of eq. (27), so that the reported factor is the one the adapter used."""
-        return {"vertical": self.gains.vertical}
-
-    @property
-    def kernels(self):
-        return han_law, zdot_none
-
-    def base_params(self) -> np.ndarray:
-        g = self.gains
-        pc = np.zeros(N_PC)
-        pc[O_LAM] = g.lam
-        pc[O_J] = self.J
-        pc[O_L:O_L + 2] = g.L0
-        pc[O_QK:O_QK + 2] = g.Q_K
-        pc[O_QD:O_QD + 2] = g.Q_D
-        pc[O_QT:O_QT + 2] = g.Q_tau
-        pc[O_GAMMA] = g.gamma0
-        return pc
-
-    def adapter(self, batch):
-        return _HanAdapter(self, batch)
-
-
 class _HanAdapter(Adapter):
-    def __init__(self, ctrl: HanController, batch: int):
-        self.ctrl = ctrl
-        self.batch = batch
+    def __init__(self, ctrl, batch):
+        super().__init__(ctrl, batch)
         g = ctrl.gains
         L0 = np.tile(np.asarray(g.L0, float), (batch, 1))
         # operation 1 runs with L0: within the bounds like every later L (a clamp is counted)
@@ -334,6 +281,53 @@ class _HanAdapter(Adapter):
         return pc, {"L1": self.L[:, 0].copy(), "L2": self.L[:, 1].copy(), "gamma": self.gamma.copy(),
                     "eta": self.eta.copy(), "r_tangential_prev": r_t, "r_vertical_prev": r_v,
                     "clamps_L": self.clamps_L.copy(), "clamps_gamma": self.clamps_gamma.copy()}
+
+
+class HanController(Controller):
+    """Robot-level AAN controller of Han 2023 (eqs. (21)–(33)) for an SEA-driven arm.
+
+    Parameters
+    ----------
+    gains : HanGains
+    model : packed-parameter object of the robot's kind (``.packed()``), or None
+        The controller's model of the links; default (None) the robot's own parameters. The Han
+        scenarios pass Han's Table I links (:data:`aan.robots.sea.HAN_LINKS`), which do not know the
+        subject's hand mass.
+    J : float
+        Motor inertia in the reduced model (M + J), eq. (20) [kg m²].
+    """
+
+    n_profile = N_PROFILE
+    adapter_type = _HanAdapter
+    kernels = (han_law, zdot_none)
+    signal_names = SIGNALS
+    needs = frozenset({"kinematics"})
+    scratch = SCRATCH
+
+    def __init__(self, *, gains: HanGains | None = None, model=None, J: float = 0.1562):
+        self.gains = gains if gains is not None else HanGains()
+        self.model = model
+        self.J = positive("J", J)
+
+    def __repr__(self):
+        return f"HanController(gains={self.gains!r})"
+
+    def result_meta(self) -> dict:
+        """What the metrics must know of this controller (copied into ``SimulationResult.meta``): the
+        r^vertical reading of eq. (27), so that the reported factor is the one the adapter used."""
+        return {"vertical": self.gains.vertical}
+
+    def base_params(self) -> np.ndarray:
+        g = self.gains
+        pc = np.zeros(N_PC)
+        pc[O_LAM] = g.lam
+        pc[O_J] = self.J
+        pc[O_L:O_L + 2] = g.L0
+        pc[O_QK:O_QK + 2] = g.Q_K
+        pc[O_QD:O_QD + 2] = g.Q_D
+        pc[O_QT:O_QT + 2] = g.Q_tau
+        pc[O_GAMMA] = g.gamma0
+        return pc
 
 
 def tau_gain(gamma: float, Q_tau) -> float:

@@ -96,11 +96,10 @@ def pd_law(pc, pst, t, trial, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w)
 
 
 class _FixedAdapter(Adapter):
-    def __init__(self, row: np.ndarray, batch: int):
-        self.pc = np.tile(row, (batch, 1))
+    """The same parameter row in every trial."""
 
     def before_trial(self, i, history):
-        return self.pc, {}
+        return np.tile(self.ctrl.params(), (self.batch, 1)), {}
 
 
 class ImpedanceController(Controller):
@@ -122,6 +121,8 @@ class ImpedanceController(Controller):
     """
 
     signal_names = PD_SIGNALS
+    adapter_type = _FixedAdapter
+    kernels = (pd_law, zdot_none)
 
     def __init__(self, *, K=50.0, D=10.0, gravity: bool = True, model=None):
         self.K = matrix("K", K, 2)
@@ -136,16 +137,9 @@ class ImpedanceController(Controller):
     def __repr__(self):
         return f"ImpedanceController(K={self.K.tolist()}, D={self.D.tolist()}, gravity={self.gravity})"
 
-    @property
-    def kernels(self):
-        return pd_law, zdot_none
-
     def params(self) -> np.ndarray:
         pc = np.zeros(N_PD)
         pc[O_PD_K:O_PD_K + 4] = self.K.ravel()
         pc[O_PD_D:O_PD_D + 4] = self.D.ravel()
         pc[O_PD_G] = 1.0 if self.gravity else 0.0
         return pc
-
-    def adapter(self, batch):
-        return _FixedAdapter(self.params(), batch)

@@ -80,50 +80,9 @@ def growth_factor(r_prev, r_prev2, r_star, *, exponent="printed", ratio_floor=1e
     return np.maximum(1.0 + x, min_growth)
 
 
-class MinimalAANController(Controller):
-    """mAAN baseline: fixed gain within a trial, multiplicative update between trials.
-
-    Parameters
-    ----------
-    r_star : float
-        Allowable motion error r* (Cao 2021 §3.4: 0.8).
-    gain_initial : scalar or (2, 2)
-        K₁ (Cao 2021 §3.4: the unit matrix).
-    error_signal : {"s_norm_end", "s_norm_mean", "s_norm_rms"}
-        Which trial statistic is r̄ ("the mean value of the motion errors"; the
-        paper's numbers are steady-state errors at trial end, see docs/reproduction.md).
-    """
-
-    n_profile = 0
-    signal_names = SIGNALS
-
-    def __init__(self, *, r_star: float = 0.8, gain_initial=1.0, error_signal: str = "s_norm_end",
-                 law: str = "passivity", exponent: str = "printed", ratio_floor: float = 1e-6, min_growth: float = 1e-3,
-                 model=None):
-        self.r_star = positive("r_star", r_star)
-        self.gain_initial = matrix("gain_initial", gain_initial, 2)
-        self.error_signal = choice("error_signal", error_signal, ERROR_SIGNALS)
-        self.law = choice("law", law, ("passivity", "printed"))
-        self.exponent = choice("exponent", exponent, ("printed", "converging"))
-        self.ratio_floor = positive("ratio_floor", ratio_floor)
-        self.min_growth = positive("min_growth", min_growth)
-        self.model = model  # None: the robot's own parameters (an exact model)
-
-    def __repr__(self):
-        return f"MinimalAANController(r_star={self.r_star}, error_signal={self.error_signal!r})"
-
-    @property
-    def kernels(self):
-        return mann_law, zdot_none
-
-    def adapter(self, batch):
-        return _MannAdapter(self, batch)
-
-
 class _MannAdapter(Adapter):
     def __init__(self, ctrl, batch):
-        self.ctrl = ctrl
-        self.batch = batch
+        super().__init__(ctrl, batch)
         self.K = np.broadcast_to(ctrl.gain_initial, (batch, 2, 2)).copy()
         self.errors: list[np.ndarray] = []
 
@@ -144,3 +103,40 @@ class _MannAdapter(Adapter):
         pc[:, O_K:O_K + 4] = self.K.reshape(self.batch, 4)
         pc[:, O_PRINTED] = 1.0 if c.law == "printed" else 0.0
         return pc, {"gain_growth": growth, "K11_trial": self.K[:, 0, 0].copy()}
+
+
+class MinimalAANController(Controller):
+    """mAAN baseline: fixed gain within a trial, multiplicative update between trials.
+
+    Parameters
+    ----------
+    r_star : float
+        Allowable motion error r* (Cao 2021 §3.4: 0.8).
+    gain_initial : scalar or (2, 2)
+        K₁ (Cao 2021 §3.4: the unit matrix).
+    error_signal : {"s_norm_end", "s_norm_mean", "s_norm_rms"}
+        Which trial statistic is r̄ ("the mean value of the motion errors"; the
+        paper's numbers are steady-state errors at trial end, see docs/reproduction.md).
+    """
+
+    n_profile = 0
+    adapter_type = _MannAdapter
+    kernels = (mann_law, zdot_none)
+    signal_names = SIGNALS
+
+    def __init__(self, *, r_star: float = 0.8, gain_initial=1.0, error_signal: str = "s_norm_end",
+                 law: str = "passivity", exponent: str = "printed", ratio_floor: float = 1e-6, min_growth: float = 1e-3,
+                 model=None):
+        self.r_star = positive("r_star", r_star)
+        self.gain_initial = matrix("gain_initial", gain_initial, 2)
+        self.error_signal = choice("error_signal", error_signal, ERROR_SIGNALS)
+        self.law = choice("law", law, ("passivity", "printed"))
+        self.exponent = choice("exponent", exponent, ("printed", "converging"))
+        self.ratio_floor = positive("ratio_floor", ratio_floor)
+        self.min_growth = positive("min_growth", min_growth)
+        self.model = model  # None: the robot's own parameters (an exact model)
+
+    def __repr__(self):
+        return f"MinimalAANController(r_star={self.r_star}, error_signal={self.error_signal!r})"
+
+

@@ -398,6 +398,41 @@ def task_windows(reference, cycles: int, delta: float, samples: int = 4000):
     return sorted(out, key=lambda x: (x[1], x[0]))
 
 
+class _XuAdapter(Adapter):
+    def __init__(self, ctrl, batch):
+        super().__init__(ctrl, batch)
+        g = ctrl.gains
+        self.KD = np.tile(np.asarray(g.KD0, float), (batch, 1))
+        self.omega = np.zeros((batch, 2))
+        self.clamps = np.zeros(batch)
+        self.req = ctrl.mean_required()
+        self.base = ctrl.base_params()
+
+    def participation(self, summary) -> np.ndarray:
+        """u_i = mean|τ_h| / mean|τ_req| per joint, (B, 2)."""
+        return summary.get("mean", "abs_tau_h1", "abs_tau_h2") / np.maximum(self.req, 1e-12)
+
+    def before_trial(self, i, history):
+        g = self.ctrl.gains
+        u_cur = np.zeros((self.batch, 2))
+        if len(history) >= 1:
+            u_cur = self.participation(history[-1])
+        if g.adapt and len(history) >= 2:
+            u_prev = self.participation(history[-2])
+            omega, clamped = gain_change_rate(u_prev, u_cur, tau_exp=g.tau_exp, omega_nom=g.omega_nom,
+                                              u_floor=g.u_floor, omega_max=g.omega_max)
+            KD = (1.0 + omega) * self.KD
+            KDc = np.maximum(KD, g.KD_min)
+            self.clamps += np.any(clamped | (KDc != KD), axis=1)
+            self.KD = KDc
+            self.omega = omega
+        pc = np.tile(self.base, (self.batch, 1))
+        pc[:, O_KD:O_KD + 2] = self.KD
+        return pc, {"KD1": self.KD[:, 0].copy(), "KD2": self.KD[:, 1].copy(), "omega1": self.omega[:, 0].copy(),
+                    "omega2": self.omega[:, 1].copy(), "u1_prev": u_cur[:, 0].copy(), "u2_prev": u_cur[:, 1].copy(),
+                    "clamps": self.clamps.copy()}
+
+
 class XuController(Controller):
     """Trajectory deformation + AAN with feedback-gain modification (Xu 2023 §3–4).
 
@@ -416,6 +451,7 @@ class XuController(Controller):
     gains : XuGains
     """
 
+    adapter_type = _XuAdapter
     signal_names = SIGNALS
 
     scratch = SCRATCH
@@ -504,41 +540,4 @@ class XuController(Controller):
         t = np.arange(0.0, self.task_period + 0.5 * dt, dt)
         return np.mean(np.abs(self.required_torque(t)), axis=0)
 
-    def adapter(self, batch):
-        return _XuAdapter(self, batch)
 
-
-class _XuAdapter(Adapter):
-    def __init__(self, ctrl: XuController, batch: int):
-        self.ctrl = ctrl
-        self.batch = batch
-        g = ctrl.gains
-        self.KD = np.tile(np.asarray(g.KD0, float), (batch, 1))
-        self.omega = np.zeros((batch, 2))
-        self.clamps = np.zeros(batch)
-        self.req = ctrl.mean_required()
-        self.base = ctrl.base_params()
-
-    def participation(self, summary) -> np.ndarray:
-        """u_i = mean|τ_h| / mean|τ_req| per joint, (B, 2)."""
-        return summary.get("mean", "abs_tau_h1", "abs_tau_h2") / np.maximum(self.req, 1e-12)
-
-    def before_trial(self, i, history):
-        g = self.ctrl.gains
-        u_cur = np.zeros((self.batch, 2))
-        if len(history) >= 1:
-            u_cur = self.participation(history[-1])
-        if g.adapt and len(history) >= 2:
-            u_prev = self.participation(history[-2])
-            omega, clamped = gain_change_rate(u_prev, u_cur, tau_exp=g.tau_exp, omega_nom=g.omega_nom,
-                                              u_floor=g.u_floor, omega_max=g.omega_max)
-            KD = (1.0 + omega) * self.KD
-            KDc = np.maximum(KD, g.KD_min)
-            self.clamps += np.any(clamped | (KDc != KD), axis=1)
-            self.KD = KDc
-            self.omega = omega
-        pc = np.tile(self.base, (self.batch, 1))
-        pc[:, O_KD:O_KD + 2] = self.KD
-        return pc, {"KD1": self.KD[:, 0].copy(), "KD2": self.KD[:, 1].copy(), "omega1": self.omega[:, 0].copy(),
-                    "omega2": self.omega[:, 1].copy(), "u1_prev": u_cur[:, 0].copy(), "u2_prev": u_cur[:, 1].copy(),
-                    "clamps": self.clamps.copy()}

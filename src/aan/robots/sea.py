@@ -148,20 +148,33 @@ def sea_dynamics(p, x, d):
 
 
 @nb.njit(cache=True, inline="always")
+def motor_input(p, x, u_r, j):
+    """(motor input u of eqs. (2)/(9) after the torque limit [N m], spring torque K(θ − q) [N m]) of joint j.
+
+    u = (1 + K_t) u_r − K_t τ_s − D (θ̇ − q̇); eq. (9) has K_t = 0 (and then u = u_r − k_fast(θ̇ − q̇) exactly).
+    """
+    z = p[P_K] * (x[4 + j] - x[j])
+    kt = p[P_KT]
+    m = u_r[j] + kt * (u_r[j] - z) - p[P_KFAST] * (x[6 + j] - x[2 + j])
+    umax = p[P_UMAX]
+    return min(max(m, -umax), umax), z
+
+
+@nb.njit(cache=True, inline="always")
+def sea_signals(p, x, u_r, d, out):
+    """The motor inputs u₁, u₂ of eqs. (2)/(9) and the spring torques (``SEAArm2.signal_names``)."""
+    for j in range(2):
+        m, z = motor_input(p, x, u_r, j)
+        out[j] = m
+        out[2 + j] = z
+
+
+@nb.njit(cache=True, inline="always")
 def sea_deriv(p, x, u_r, tau_h, d, dx):
     """ẋ of eq. (2) with the inner loop (eq. (9) or the torque loop); ``d`` = link dynamics at x."""
-    k = p[P_K]
     J = p[P_J]
-    kf = p[P_KFAST]
-    umax = p[P_UMAX]
-    kt = p[P_KT]
-    z1 = k * (x[4] - x[0])  # spring torques K(θ − q)
-    z2 = k * (x[5] - x[1])
-    # u = (1 + K_t) u_r − K_t τ_s − D (θ̇ − q̇); eq. (9) has K_t = 0 (and then u = u_r − k_fast(θ̇ − q̇) exactly)
-    m1 = u_r[0] + kt * (u_r[0] - z1) - kf * (x[6] - x[2])
-    m2 = u_r[1] + kt * (u_r[1] - z2) - kf * (x[7] - x[3])
-    m1 = min(max(m1, -umax), umax)
-    m2 = min(max(m2, -umax), umax)
+    m1, z1 = motor_input(p, x, u_r, 0)
+    m2, z2 = motor_input(p, x, u_r, 1)
     r1 = z1 + tau_h[0] - d[D_C11] * x[2] - d[D_C12] * x[3] - d[D_G1]
     r2 = z2 + tau_h[1] - d[D_C21] * x[2] - d[D_C22] * x[3] - d[D_G2]
     det = d[D_M11] * d[D_M22] - d[D_M12] * d[D_M12]
@@ -182,6 +195,8 @@ class SEAArm2(Robot):
     nx = NX
     state_names = ("q1", "q2", "qd1", "qd2", "th1", "th2", "thd1", "thd2")
     offers = frozenset({"dynamics", "kinematics"})
+    #: the motor inputs of eqs. (2)/(9) (after the torque limit) and the spring torques K(θ − q) [N m]
+    signal_names = ("motor_u1", "motor_u2", "spring_tau1", "spring_tau2")
     n_model_params = N_PARAMS
     #: a human upper limb braced to the arm: one turn either way and 4π rad/s (720 °/s, several times the
     #: fastest reaching) are far past any stop or speed of it; the reproductions stay within
@@ -213,6 +228,11 @@ class SEAArm2(Robot):
     def kinematics_kernel(self):
         """The links' :func:`aan.robots.arm2.planar_kinematics`."""
         return planar_kinematics
+
+    @property
+    def signals_kernel(self):
+        """:func:`sea_signals`."""
+        return sea_signals
 
     @property
     def torque_limits(self) -> tuple[float, float]:

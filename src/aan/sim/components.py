@@ -55,6 +55,8 @@ class Robot(ABC):
     nx: int = 4
     state_names: tuple[str, ...] = ("q1", "q2", "qd1", "qd2")
     offers: frozenset = frozenset({"dynamics"})
+    #: what the robot reports beyond its state, per grid point (recorded after the controller's signals)
+    signal_names: tuple[str, ...] = ()
     n_model_params: int = 0
     torque_limits: tuple[float, float] = (math.inf, math.inf)
     workspace_limits = None
@@ -73,6 +75,11 @@ class Robot(ABC):
     def kinematics_kernel(self):
         """``kin(p, q1, q2, out, o)`` (robots offering ``"kinematics"``)."""
         raise ConfigError(f"{type(self).__name__} offers no planar kinematics")
+
+    @property
+    def signals_kernel(self):
+        """``signals(p, x, u, d, out)`` writing :attr:`signal_names` (robots that report any)."""
+        raise ConfigError(f"{type(self).__name__} reports no signals")
 
     @abstractmethod
     def packed(self) -> np.ndarray:
@@ -167,7 +174,11 @@ class TrialSummary:
 
 
 class Adapter(ABC):
-    """Per-trial (plain Python) adaptation state of one controller over one run."""
+    """Per-trial (plain Python) adaptation state of one controller over one run of ``batch`` robots."""
+
+    def __init__(self, ctrl, batch: int):
+        self.ctrl = ctrl
+        self.batch = int(batch)
 
     @abstractmethod
     def before_trial(self, i: int, history: list[TrialSummary]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -222,9 +233,14 @@ class Controller(ABC):
         """The static block shared by the whole batch (tables), (S,); default empty."""
         return np.zeros(0)
 
-    @abstractmethod
+    #: the :class:`Adapter` subclass :meth:`adapter` makes, ``adapter_type(controller, batch)``
+    adapter_type: type | None = None
+
     def adapter(self, batch: int) -> Adapter:
         """A fresh adaptation state for a run of ``batch`` robots."""
+        if self.adapter_type is None:
+            raise NotImplementedError(f"{type(self).__name__} declares no adapter_type and no adapter()")
+        return self.adapter_type(self, batch)
 
     def initial_profile(self, batch: int) -> np.ndarray:
         """Profile used as 'the previous trial' in trial 1, shape (B, n_profile)."""

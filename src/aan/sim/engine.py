@@ -18,7 +18,7 @@ import numpy as np
 from .._validate import ConfigError, choice, positive
 from ..provenance import provenance
 from .components import Controller, Patient, Reference, TrialSummary, check_compatible
-from .kernel import build_trial_kernel, kin_none
+from .kernel import build_trial_kernel, kin_none, plant_signals_none
 from .result import SimulationResult
 from .safety import COUNTER_NAMES, N_COUNTERS, SafetyConfig
 
@@ -180,9 +180,11 @@ def trial_kernel(robot, patient: Patient, reference: Reference, controller: Cont
     :func:`aan.sim.kernel.build_trial_kernel`; cached per combination for the process)."""
     law, zdot = controller.kernels
     kin = robot.kinematics_kernel if "kinematics" in controller.needs else kin_none
+    nps = len(robot.signal_names)
     return build_trial_kernel(robot.dynamics_kernel, robot.kernel, patient.kernel, reference.kernel, law, zdot,
                               robot.nx, robot.n_dof, controller.nz, controller.nu, len(controller.signal_names),
-                              controller.n_profile, bool(zoh), kinematics=kin, n_scratch=controller.scratch.size)
+                              controller.n_profile, bool(zoh), kinematics=kin, n_scratch=controller.scratch.size,
+                              plant_signals=robot.signals_kernel if nps else plant_signals_none, nps=nps)
 
 
 def simulate(robot, patient: Patient, reference: Reference, controller: Controller, *,
@@ -250,7 +252,7 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
 
     run_trial, ns = trial_kernel(robot, patient, reference, controller, zoh=options.control == "zoh")
     names = (tuple(robot.state_names) + tuple(f"tau_h{j + 1}" for j in range(n))
-             + tuple(f"u{j + 1}" for j in range(nu)) + tuple(controller.signal_names))
+             + tuple(f"u{j + 1}" for j in range(nu)) + tuple(controller.signal_names) + tuple(robot.signal_names))
     assert len(names) == ns
 
     N = options.steps_per_trial

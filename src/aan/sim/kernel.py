@@ -10,6 +10,8 @@ Kernel ABI (all arrays float64, 1-D rows of the batch; kernels allocate nothing)
 
 * robot   ``dynamics(p, x, d)``              writes the rigid-body terms (M, C, G) at x
 * plant   ``deriv(pp, x, u, tau_h, d, dx)``   writes dx[:nxp], given d = dynamics(pp, x)
+* plant   ``signals(pp, x, u, d, out)``        what a robot reports beyond its state (``Robot.signal_names``,
+  e.g. the SEA's motor input), recorded after the controller's signals
 * patient ``torque(ph, t, trial, x, tau_h)``  t is the phase in the trial [s]
 * reference ``ref(pref, t, r)``               r = [q_d(n), q̇_d(n), q̈_d(n)]
 * kinematics ``kin(p, q1, q2, d, o)``      planar end point and Jacobian into d[o:] (only for a
@@ -57,10 +59,16 @@ def kin_none(p, q1, q2, d, o):
     """The kinematics kernel of a loop whose controller needs none (never called)."""
 
 
+@nb.njit(cache=True, inline="always")
+def plant_signals_none(p, x, u, d, out):
+    """The signal kernel of a robot that records nothing beyond its state (never called)."""
+
+
 @functools.lru_cache(maxsize=None)
 def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_law, ctrl_zdot,
                        nxp: int, n_dof: int, nz: int, nu: int, ncs: int, nprof: int, zoh: bool,
-                       parallel: bool = True, kinematics=kin_none, n_scratch: int = 1):
+                       parallel: bool = True, kinematics=kin_none, n_scratch: int = 1,
+                       plant_signals=plant_signals_none, nps: int = 0):
     """Compose and compile the trial loop for one combination of component kernels.
 
     Parameters are compile-time constants of the loop; the numeric parameters of
@@ -69,11 +77,14 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
     nx = nxp + nz
     has_kin = kinematics is not kin_none
     n_w = max(int(n_scratch), 1)
-    # signal layout: [x_plant (nxp) | tau_h (n_dof) | u (nu) | controller signals (ncs)]
+    # signal layout: [x_plant (nxp) | tau_h (n_dof) | u (nu) | controller signals (ncs) | plant signals (nps)]
     o_th = nxp
     o_u = nxp + n_dof
     o_cs = nxp + n_dof + nu
-    ns = o_cs + ncs
+    o_ps = o_cs + ncs
+    ns = o_ps + nps
+    has_ps = nps > 0
+    n_psig = max(nps, 1)
     has_prof = nprof > 0
     has_z = nz > 0
     n_ref = 3 * n_dof
@@ -159,6 +170,7 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
             w = stack_array(n_w)
             dp = stack_array(N_DYN)
             dm = stack_array(N_DYN)
+            psig = stack_array(n_psig)
             for j in range(nx):
                 x[j] = x0[b, j]
             for a in (dx, zd, kk, u, u_last, sig, acc, cs, pout, pprev, w, dp, dm):
@@ -220,6 +232,11 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
                             sig[o_u + j] = u[j]
                         for j in range(ncs):
                             sig[o_cs + j] = cs[j]
+                        if has_ps:
+                            # what the robot reports at the grid point (dp: its dynamics at x, stage 0)
+                            plant_signals(ppb, x, u, dp, psig)
+                            for j in range(nps):
+                                sig[o_ps + j] = psig[j]
                         accumulate(k, rec_every, b, sig, acc, rec, do_rec)
                         n_done += 1
                         if k == n_steps:
