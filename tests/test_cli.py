@@ -155,7 +155,7 @@ def test_han_subjects_json_has_per_subject_statistics():
     per-operation rows of the same JSON object (one-way ANOVA and Tukey HSD, first 4 vs last 4 operations)."""
     from scipy.stats import f_oneway, tukey_hsd
 
-    from aan.scenarios.han2023 import subject_statistics
+    from aan.metrics.han import subject_statistics
 
     r = _run("run", "han2023/subjects", "--json", "--set", "operations=8")
     assert r.exit_code == 0, r.output
@@ -192,3 +192,43 @@ def test_han_text_output_prints_the_han_metrics():
     t = _strict_json(_run("run", "han2023/case1", "--json", "--set", "operations=1").stdout)["trials"][0]
     assert "gamma" in r.stdout and "energy" in r.stdout
     assert f"{t['cartesian_error_mean']:.4g}" in r.stdout and f"{t['energy']:.4g}" in r.stdout
+
+
+#: reduced settings of `aan run --out` per paper: a couple of short trials
+OUT_REDUCED = {"cao2021": {"trials": 2, "trial_period": 1.0}, "han2023": {"operations": 2},
+               "xu2023": {"participation": "[0.5]", "cycles": 1}}
+#: run in CI: one scenario per report section (Cao's pair of runs, a Han case, the Han cohort with its per-subject
+#: summary, one Xu subject with its gain figure, Table 1 with its summary); the others draw the same sections
+OUT_FAST = {"cao2021/3.3", "han2023/case1", "han2023/subjects", "xu2023/subject1", "xu2023/table1"}
+
+
+def _out_params():
+    from aan.scenarios import all_scenarios
+
+    return [pytest.param(s.id, marks=() if s.id in OUT_FAST else pytest.mark.slow, id=s.id) for s in all_scenarios()]
+
+
+@pytest.mark.parametrize("sid", _out_params())
+def test_run_out_writes_the_scenarios_report(sid, tmp_path):
+    """`aan run SCENARIO --out` works for every registered scenario: the folder is complete (manifest verified),
+    holds each run's table and metrics, and a report.md whose every figure link names a written PNG (the same
+    section `aan reproduce` writes; before, --out drew Cao's figure for every scenario and crashed on Han's)."""
+    import re
+
+    from aan.outputs import read_manifest, verify
+    from aan.scenarios import get
+
+    reduced = dict(OUT_REDUCED[sid.split("/")[0]], **({"repetitions": 1} if sid == "xu2023/table1" else {}))
+    out = tmp_path / "out"
+    r = _run("run", sid, "--out", str(out), *[x for k, v in reduced.items() for x in ("--set", f"{k}={v}")])
+    assert r.exit_code == 0, r.output[-3000:]
+    assert verify(out) == [] and read_manifest(out)["kind"] == "run"
+    d = json.loads((out / "metrics.json").read_text())
+    assert d["scenario"] == sid and d["ok"] and d["runs"]
+    for name in d["runs"]:
+        assert (out / f"{name}_trials.parquet").is_file()
+    text = (out / "report.md").read_text()
+    assert text.startswith(f"# {sid}\n") and get(sid).report
+    figures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
+    assert figures and all((out / f).is_file() and f.endswith(".png") for f in figures), figures
+    assert "|---|" in text  # the section's table (ours beside the paper's where it has values), not only figures

@@ -72,7 +72,7 @@ def test_good_run_exits_0_with_provenance(cao_out):
     # the folder: complete, every file listed with its hash, the same provenance in every file
     assert verify(out) == []
     m = read_manifest(out)
-    assert {f["path"] for f in m["files"]} == {"cao_trials.parquet", "figure.png", "metrics.json"}
+    assert {f["path"] for f in m["files"]} == {"cao_trials.parquet", "figure.png", "report.md", "metrics.json"}
     assert json.loads((out / "metrics.json").read_text())["provenance"] == prov
     meta = json.loads(pq.read_table(out / "cao_trials.parquet").schema.metadata[b"aan"])
     assert meta["scenario"] == "cao2021/3.1" and meta["settings"] == prov["settings"] and meta["run"] == "cao"

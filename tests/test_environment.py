@@ -70,6 +70,26 @@ def test_list_and_show_never_touch_the_cache(tmp_path, below_a_file):
     assert not (tmp_path / "fresh").exists()
 
 
+def test_list_and_show_import_no_numba_scipy_or_mujoco():
+    """The registry is lazy: `aan list` and `aan show` of every scenario import no heavy module (numba, scipy,
+    MuJoCo, matplotlib, pyarrow) and none of the engine, parts, metrics or report; these imports were what made
+    listing slow (~1.4 s, now ~0.3 s of imports). Checked by what is imported, not by a wall time."""
+    code = ("import sys\n"
+            "from aan.cli import app\n"
+            "from aan.scenarios import all_scenarios\n"
+            "app(['list'], standalone_mode=False)\n"
+            "for sc in all_scenarios():\n"
+            "    app(['show', sc.id], standalone_mode=False)\n"
+            "heavy = ('numba', 'scipy', 'mujoco', 'myo_sim', 'matplotlib', 'pyarrow', 'aan.sim', 'aan.controllers',\n"
+            "         'aan.robots', 'aan.patients', 'aan.musculo', 'aan.metrics', 'aan.report')\n"
+            "print(sorted(m for m in sys.modules if m.startswith(heavy)), file=sys.stderr)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=environ(), timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stderr.strip().splitlines()[-1] == "[]"
+    for sc in all_scenarios():
+        assert sc.id in r.stdout
+
+
 @pytest.mark.parametrize("sid", XU)
 def test_xu_names_the_unwritable_cache_directory_and_aan_cache_dir(sid, below_a_file):
     pytest.importorskip("mujoco")  # without MuJoCo the missing extra is reported instead (tested below)

@@ -18,7 +18,18 @@ from ._validate import ConfigError, excerpt
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Assist-as-needed control of rehabilitation robots: run and reproduce paper scenarios.")
 err = Console(stderr=True, soft_wrap=True)  # an error is one line, however long
-out = Console()
+
+
+class _Out:
+    """stdout's console, made when first printed to: the terminal's width, or 200 columns when stdout is a file
+    or a pipe (rich would assume 80 and fold a table of many metrics into unreadable headers)."""
+
+    def print(self, *args, **kwargs):
+        tty = sys.stdout.isatty()
+        Console(width=None if tty else 200).print(*args, **kwargs)
+
+
+out = _Out()
 
 
 def _scenario(scenario_id: str):
@@ -54,7 +65,7 @@ def list_cmd():
     from .scenarios import all_scenarios
 
     t = Table(Column("id", no_wrap=True), "version", "title", "variants (aan reproduce)")
-    for sc in all_scenarios():  # builds nothing: no muscle tables, no cache, no MuJoCo
+    for sc in all_scenarios():  # the registry is lazy: builds and imports nothing heavy (no numba, scipy, MuJoCo)
         t.add_row(sc.id, str(sc.version), sc.title, "; ".join(sc.expected.get("variants", {})))
     out.print(t)
 
@@ -118,8 +129,9 @@ def _failures(results) -> list[str]:
 def run(scenario_id: str = typer.Argument(..., help="scenario id, e.g. cao2021/3.1"),
         set_: List[str] = typer.Option([], "--set", help="override a setting: KEY=VALUE (JSON values)"),
         as_json: bool = typer.Option(False, "--json", help="print one JSON object on stdout"),
-        out_dir: Optional[Path] = typer.Option(None, "--out", help="write tables (Parquet), figure, metrics.json "
-                                               "and manifest.json into this (new or earlier --out) folder"),
+        out_dir: Optional[Path] = typer.Option(None, "--out", help="write tables (Parquet), figures, report.md, "
+                                               "metrics.json and manifest.json into this (new or earlier --out) "
+                                               "folder"),
         record: str = typer.Option("auto", "--record", help="which trials' time series to keep: auto (all of a "
                                    f"few trials, else {RECORD_AUTO_MAX} spread over the run), all, ends, none"),
         allow_diverged: bool = typer.Option(False, "--allow-diverged", help="exit 0 even when a robot diverged, "
@@ -175,7 +187,7 @@ def run(scenario_id: str = typer.Argument(..., help="scenario id, e.g. cao2021/3
                         for name, (r, _, m) in results.items()},
                "ok": not failed, "failures": failed,
                "provenance": provenance(sc, settings)}
-    extra = sc.run_summary(results) if sc.run_summary is not None else {}
+    extra = sc.summary(results) or {}
     clash = sorted(set(extra) & set(payload))
     if clash:  # a scenario bug, not a user error
         raise RuntimeError(f"{sc.id}: run_summary may not replace the keys {clash}")
@@ -184,7 +196,9 @@ def run(scenario_id: str = typer.Argument(..., help="scenario id, e.g. cao2021/3
         with OutputDir(out_dir, provenance=payload["provenance"], kind="run") as d:
             for name, (r, res, _) in results.items():
                 res.to_parquet(d / f"{name}_trials.parquet")
-            _write_figures(sc, results, d)
+            from .report.render import write_run_report
+
+            write_run_report(sc, results, d)
             (d / "metrics.json").write_text(json.dumps(payload, indent=1, allow_nan=False) + "\n")
     if as_json:
         sys.stdout.write(json.dumps(payload, allow_nan=False) + "\n")
@@ -207,27 +221,6 @@ def _error(exc) -> None:
     """A one-line error on stderr, without rich markup in the user's text."""
     err.print("[red]error:[/red] ", end="")
     err.print(str(exc), markup=False, highlight=False)
-
-
-def _write_figures(sc, results, folder: Path) -> None:
-    """The scenario's own report figures when it has a report hook, else the Cao-style figure."""
-    items = list(results.values())
-    if sc.report is not None:
-        expected = sc.expected.get("values", {}).get("default", {})
-        from .report.notes import SHARED_NOTES
-
-        lines = sc.report("default", items, expected, folder, folder)
-        for key, (prefix, title, text) in SHARED_NOTES.items():  # what the section links to
-            if sc.id.startswith(prefix):
-                lines += [f'<a id="{key}"></a>', "", f"**{title}**" if title else "", "", text.strip(), ""]
-        (folder / "report.md").write_text(f"# {sc.id}\n\n" + "\n".join(lines) + "\n")
-        return
-    if all("s1" in res.names for _, res, _ in items):
-        from .report.figures import close, plot_runs
-
-        fig = plot_runs([res for _, res, _ in items], title=sc.id)
-        fig.savefig(folder / "figure.png", dpi=110)
-        close(fig)
 
 
 def _print_text(sc, results, extra) -> None:

@@ -36,7 +36,7 @@ def han_run(request):
     # L ∈ [0.5, 1], γ ≥ −0.2: effective gain L + τ-gain ≤ 2.2 keeps this loop (no limb damping) stable
     gains = HanGains(vertical=vertical, L0=(0.8, 0.8), L_bounds=(0.5, 1.0), gamma_bounds=(-0.2, 0.99))
     res = simulate(SEAArm2(limb_loaded_links(HAN_LINKS, 2.0), SEAParams(k_fast=3.0)), ConstantTorque([0.6, -0.4]),
-                   REF, HanController(gains=gains), q0=q0[0], qd0=qd0[0],
+                   REF, HanController(gains=gains, model=HAN_LINKS), q0=q0[0], qd0=qd0[0],
                    options=SimOptions(trial_period=T, trials=4, record_every=1),
                    safety=SafetyConfig(torque_limit=(1e3, 1e3)))
     assert (res.status == 0).all()

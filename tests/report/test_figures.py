@@ -8,8 +8,8 @@ import pytest
 
 from aan.report.figures import LEGEND_TRIALS, plot_runs
 from aan.scenarios import get
-from aan.scenarios.han2023 import case_figure, subjects_figure
-from aan.scenarios.xu2023 import gain_figure
+from aan.report.han2023 import case_figure, subjects_figure
+from aan.report.xu2023 import gain_figure
 
 #: a quantity then its unit in brackets, e.g. "Cartesian error ‖p − p_d‖ [mm]" (not just "[mm]")
 NAMED = re.compile(r"^\w.*\S \[[^\]]+\]$")

@@ -4,6 +4,8 @@ Oracle: the robots of a batch are independent, so the statistics of the others a
 the run where none failed, to the last bit; the failed one has no numbers.
 """
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from aan.controllers import CaoController, FixedFactor
@@ -15,7 +17,7 @@ from aan.trajectories import Setpoint
 
 
 def test_han_subjects_exclude_a_failed_subject():
-    from aan.scenarios.han2023 import _subjects_summary, subject_statistics
+    from aan.metrics.han import subject_statistics, subjects_summary
 
     sc = get("han2023/subjects")
     run, = sc.runs({"operations": 8})
@@ -29,14 +31,14 @@ def test_han_subjects_exclude_a_failed_subject():
     assert all(rows[2][k] is None for k in ("error_first4", "error_last4", "effort_p_anova", "error_p_tukey"))
     for i in (0, 1, 3, 4, 5, 6, 7):
         assert rows[i] == clean[i]
-    summary = _subjects_summary({"subjects": (run, res, [])})
+    summary = subjects_summary({"subjects": (run, res, [])})
     assert summary["subjects_excluded"] == 1
 
 
 def test_xu_table1_means_skip_a_failed_run():
-    """table1_summary averages per method over runs; a failed run (here a real one that ran away) is left
-    out of the means and counted."""
-    from aan.scenarios.xu2023 import table1_summary
+    """table1_summary averages per declared method over runs; a failed run (here a real one that ran away) is
+    left out of the means and counted."""
+    from aan.metrics.xu import table1_summary
 
     opt = SimOptions(trial_period=1.0, trials=1)
     args = (Arm2(), ConstantTorque([10.0, 0.0]), Setpoint([1.0, 0.0]), CaoController(factor=FixedFactor(0.4)))
@@ -47,8 +49,10 @@ def test_xu_table1_means_skip_a_failed_run():
     def m(x):
         return [{"trial": 1, "rmse": [x, 2 * x], "dsj": [x, x], "epud": [x, x], "normalized_emg": [x, x]}]
 
-    results = {"proposed-s1-1": (None, good, m(1.0)), "proposed-s1-2": (None, good, m(3.0)),
-               "proposed-s2-1": (None, bad, m(1000.0)), "admittance-s1-1": (None, good, m(5.0))}
+    # the method is what each run declares (run.meta["method"]), not read from its name
+    proposed, admittance = (SimpleNamespace(meta={"method": k}) for k in ("proposed", "admittance"))
+    results = {"a": (proposed, good, m(1.0)), "b": (proposed, good, m(3.0)),
+               "c": (proposed, bad, m(1000.0)), "d": (admittance, good, m(5.0))}
     s = table1_summary(results)
     assert s["methods"]["proposed"]["rmse"] == [2.0, 4.0]  # mean of 1 and 3; the failed 1000 is out
     assert s["methods"]["admittance"]["rmse"] == [5.0, 10.0]

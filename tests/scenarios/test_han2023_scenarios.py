@@ -22,24 +22,24 @@ def _arm(k_fast, mass=2.0):
 
 def test_paper_fast_gain_is_linearly_unstable_and_the_default_is_stable():
     passive = ImpedanceHuman(REF, level="passive")
-    re_paper = stability_scan(_arm(0.2), passive, REF, HanController(), [0.0, 1.0, 2.0])
-    re_default = stability_scan(_arm(3.0), passive, REF, HanController(), [1.0, 2.0])
+    re_paper = stability_scan(_arm(0.2), passive, REF, HanController(model=HAN_LINKS), [0.0, 1.0, 2.0])
+    re_default = stability_scan(_arm(3.0), passive, REF, HanController(model=HAN_LINKS), [1.0, 2.0])
     assert np.all(re_paper > 0)
     assert np.all(re_default < -1.0)
     with pytest.raises(ConfigError, match="not stable"):
-        derive_bounds(_arm(0.2), passive, REF, HanController())
+        derive_bounds(_arm(0.2), passive, REF, HanController(model=HAN_LINKS))
 
 
 def test_no_human_is_the_least_stable_case():
     """Without the limb's damping the same gains leave less margin (the issue's observation)."""
     L = [1.0, 2.0, 3.0]
-    with_h = stability_scan(_arm(3.0), ImpedanceHuman(REF, level="passive"), REF, HanController(), L)
-    without = stability_scan(_arm(3.0, mass=0.0), ConstantTorque([0.0, 0.0]), REF, HanController(), L)
+    with_h = stability_scan(_arm(3.0), ImpedanceHuman(REF, level="passive"), REF, HanController(model=HAN_LINKS), L)
+    without = stability_scan(_arm(3.0, mass=0.0), ConstantTorque([0.0, 0.0]), REF, HanController(model=HAN_LINKS), L)
     assert np.all(without > with_h)
 
 
 def test_derived_bounds_are_consistent_with_the_scan():
-    b = derive_bounds(_arm(3.0), ImpedanceHuman(REF, level="passive"), REF, HanController())
+    b = derive_bounds(_arm(3.0), ImpedanceHuman(REF, level="passive"), REF, HanController(model=HAN_LINKS))
     grid, re = b["L_grid"], b["max_real"]
     assert np.all(re[grid <= b["L_eff_max"]] < -b["margin"])
     lo, hi = b["L_bounds"]
@@ -171,7 +171,7 @@ def _setpoint_run(arm, L, T=3.0, dq0=(0.05, -0.04), record_every=1):
     from aan.trajectories import Setpoint
 
     q_goal = np.array([1.2, -1.4])
-    ctrl = HanController(gains=HanGains(L0=(L, L)), J=arm.sea.J)
+    ctrl = HanController(gains=HanGains(L0=(L, L)), model=HAN_LINKS, J=arm.sea.J)
     res = simulate(arm, ConstantTorque([0.0, 0.0]), Setpoint(q_goal), ctrl, q0=q_goal + np.array(dq0),
                    qd0=[0.0, 0.0], options=SimOptions(trial_period=T, trials=1, record_every=record_every),
                    # the loop's mathematics, not a device: the paper's soft SEA swings the elbow past 4π rad/s
@@ -280,7 +280,8 @@ def test_sea_loop_approaches_the_reduced_model_as_k_over_J_grows():
 
 
 def test_subjects_are_stable_and_the_passive_ones_improve():
-    from aan.scenarios.han2023 import TABLE_II, subject_statistics
+    from aan.metrics.han import subject_statistics
+    from aan.scenarios.han2023 import TABLE_II
 
     sc = get("han2023/subjects")
     run, = sc.runs({"operations": 12})
@@ -341,9 +342,9 @@ def test_issue_scan_is_the_light_limb():
     the *light* limb of the issue (1.75 kg, K_h = (3, 2), D_h = (0.8, 0.5)); the heavy Case I limb's extra
     damping D_h = (3, 2) moves the loss of stability from L ≈ 3.5 to L ≈ 8."""
     light = ImpedanceHuman(REF, level="passive", K_h=(3.0, 2.0), D_h=(0.8, 0.5))
-    re = stability_scan(_arm(3.0, mass=1.75), light, REF, HanController(), [1.0, 2.0, 4.0])
+    re = stability_scan(_arm(3.0, mass=1.75), light, REF, HanController(model=HAN_LINKS), [1.0, 2.0, 4.0])
     np.testing.assert_allclose(re, [-4.7, -2.4, 0.7], atol=0.05)
-    heavy = stability_scan(_arm(3.0), ImpedanceHuman(REF, level="passive"), REF, HanController(), [1.0, 2.0, 4.0])
+    heavy = stability_scan(_arm(3.0), ImpedanceHuman(REF, level="passive"), REF, HanController(model=HAN_LINKS), [1.0, 2.0, 4.0])
     np.testing.assert_allclose(heavy, [-4.3, -4.6, -2.4], atol=0.05)
 
 
@@ -403,3 +404,24 @@ def test_paper_and_memory_rates_share_the_periodic_fixed_point():
         out[rates] = (run.controller.gains.L_bounds, e[:4].mean(), e[-4:].mean())
     assert out["memory"][2] == pytest.approx(out["paper"][2], rel=0.01)
     assert out["memory"][1] > 1.2 * out["paper"][1]
+
+
+def test_energy_is_what_the_saturated_command_delivers():
+    """With a 1 N m torque limit the law asks for more than the safety stage lets through: eq. (53)'s energy is
+    that of the applied command, so it is at most 2 · (1 N m)² · T per operation, equal to the recorded
+    applied torques' integral; the motor input of eqs. (2)/(9) is its own column, equal to the integral of the
+    SEA's recorded motor_u signals (its inner loop adds the spring-velocity term, so it differs)."""
+    sc = get("han2023/case1")
+    run, = sc.runs({"operations": 2, "record_every": 1, "torque_limit": 1.0})
+    res = run.execute()
+    T = run.options.trial_period
+    m = sc.trial_metrics(res)
+    assert res.counters[:, 0, res.counter_names.index("saturations")].sum() > 100   # it does saturate
+    for i, r in enumerate(m):
+        u = np.c_[res.signal("u1", i), res.signal("u2", i)]
+        assert np.abs(u).max() <= 1.0 + 1e-12
+        assert r["energy"] <= 2 * 1.0 ** 2 * T
+        assert r["energy"] == pytest.approx(np.mean(np.sum(u * u, axis=1)) * T, rel=1e-9)
+        mu = np.c_[res.signal("motor_u1", i), res.signal("motor_u2", i)]
+        assert r["energy_motor"] == pytest.approx(np.mean(np.sum(mu * mu, axis=1)) * T, rel=1e-9)
+        assert r["energy_motor"] != pytest.approx(r["energy"], rel=1e-3)

@@ -39,6 +39,36 @@ def test_registered_ids():
         assert s.primary in {r.name for r in s.runs(FAST[s.id])}
 
 
+def test_hooks_are_entry_points_that_resolve():
+    """Every scenario declares its report section and names its hooks as entry points (imported on use, so the
+    registry imports nothing heavy); each names a function; a hook that is not 'module:function' is refused."""
+    from aan.scenarios.registry import HOOKS, entry_point
+
+    for s in all_scenarios():
+        assert s.report, s.id
+        for hook in HOOKS:
+            ref = getattr(s, hook)
+            assert ref is None or callable(entry_point(ref)), (s.id, hook)
+    with pytest.raises(ValueError, match="entry point"):
+        register(Scenario(id="test/bad-hook", version=1, title="x", paper="x", settings={}, build=lambda v: [],
+                          primary="x", report=lambda *a: []))
+
+
+def test_declared_values_match_the_parts_they_name():
+    """What the scenarios declare so that the registry needs no robot, controller or subject module: Han's SEA
+    loop defaults and named learning-rate sets, and the Xu subjects' names in the titles."""
+    from aan.controllers.han2023 import LEARNING_RATES
+    from aan.patients.xu_subjects import SUBJECTS
+    from aan.robots import sea
+
+    han = scenarios.get("han2023/case1").settings
+    assert han["k_fast"].default == sea.K_FAST_DEFAULT and han["k_t"].default == sea.K_T_DEFAULT
+    assert han["inner_loop"].choices == sea.INNER_LOOPS
+    assert han["learning_rates"].choices == tuple(LEARNING_RATES)
+    for k, spec in enumerate(SUBJECTS):
+        assert f" {spec.name}," in scenarios.get(f"xu2023/subject{k + 1}").title
+
+
 @pytest.mark.parametrize("sid", IDS)
 def test_every_setting_resolves_and_defaults_reparse_to_themselves(sid):
     sc = scenarios.get(sid)

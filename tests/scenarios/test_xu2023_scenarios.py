@@ -132,7 +132,7 @@ def test_table1_full_orderings_as_reported():
     more compliant at both joints and smoother at the hip (the knee's DSJ is within ~1 % of admittance's),
     but admittance tracks better.
     """
-    from aan.scenarios.xu2023 import table1_summary
+    from aan.metrics.xu import table1_summary
 
     def summary(**overrides):
         return table1_summary({run.name: (run, res, m) for run, res, m in execute("xu2023/table1", **overrides)})

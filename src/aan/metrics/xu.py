@@ -17,6 +17,11 @@ Inputs must be finite; bad shapes or settings raise :class:`aan._validate.Config
   per channel, the trial mean of the EMG envelope divided by that channel's MVC envelope; per
   joint, the mean over the joint's channels (channels may serve several joints: the paper lists
   rectus femoris, biceps femoris and semimembranosus for both hip and knee).
+
+From a run of the ``xu2023/*`` scenarios (the controller's recorded signals):
+
+* :func:`xu_trial_metrics` — per task, the metrics above in the report's terms;
+* :func:`table1_summary` — Table 1: their means per method over subjects, repetitions and tasks.
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ from scipy.signal import savgol_filter
 from .._validate import ConfigError, choice, positive
 
 __all__ = ["jerk", "dimensionless_squared_jerk", "energy_per_unit_distance", "rmse", "normalized_emg",
-           "AMPLITUDES"]
+           "AMPLITUDES", "xu_trial_metrics", "table1_summary"]
 
 AMPLITUDES = ("range", "half_range", "excursion")
 
@@ -219,3 +224,67 @@ def normalized_emg(envelope, mvc, joint_channels):
     if named:
         return {k: _out(v) for k, v in zip(joint_channels.keys(), values)}
     return np.stack(values, axis=-1)
+
+
+def xu_trial_metrics(result) -> list[dict]:
+    """Per task of robot 0 of an ``xu2023/*`` run (one dict per task, JSON-ready):
+
+    * ``rmse`` [rad]: eq. (25) against the controller's desired trajectory, per joint;
+    * ``error_mean`` [rad]: task mean of |q − q_d|; ``interaction_mean`` [N m]: task mean of |τ_h|;
+    * ``epud`` [N m]: eq. (24) from the task means of |τ_h Δd| and |Δd| (0 without deformation);
+    * ``dsj`` [-]: eq. (23) of the recorded desired trajectory (``None`` if the task was not recorded or failed);
+    * ``KD1``, ``KD2`` [N m s/rad], ``omega1``, ``omega2`` [-], ``u1_prev``, ``u2_prev`` [-],
+      ``admittance_scale1``, ``admittance_scale2`` [-]: the adaptation values the controller records, where it does;
+    * ``normalized_emg`` [-]: per joint, from the run's ``meta["normalized_emg"]`` (``None`` without it);
+    * ``diverged``, ``safety_events``.
+    """
+    out = []
+    emg = result.meta.get("normalized_emg")
+    dt_rec = result.options.dt * result.options.record_every
+    for i, s in enumerate(result.summaries):
+        rms = s.get("rms", "qt1", "qt2")[0]
+        m = {"trial": i + 1, "rmse": rms.tolist(),
+             "error_mean": s.get("mean", "abs_qt1", "abs_qt2")[0].tolist(),
+             "interaction_mean": s.get("mean", "abs_tau_h1", "abs_tau_h2")[0].tolist()}
+        num = s.get("mean", "epud_num1", "epud_num2")[0]
+        den = s.get("mean", "abs_dd1", "abs_dd2")[0]
+        m["epud"] = np.where(den > 0, num / np.maximum(den, 1e-300), 0.0).tolist()
+        if i in result.trace_trials and result.valid[i, 0]:  # a failed task's trace stops (NaN after it)
+            qd = np.stack([result.signal("qd_des1", i), result.signal("qd_des2", i)])
+            m["dsj"] = dimensionless_squared_jerk(qd, dt_rec).tolist()
+        else:
+            m["dsj"] = None
+        for key in ("KD1", "KD2", "omega1", "omega2", "u1_prev", "u2_prev", "admittance_scale1",
+                    "admittance_scale2"):
+            if key in result.records[i]:
+                m[key] = float(result.records[i][key][0])
+        m["normalized_emg"] = None if emg is None else list(emg[i])
+        m["diverged"] = bool(result.diverged[i].any())
+        m["safety_events"] = int(result.counters[i].sum())
+        out.append(m)
+    return out
+
+
+def table1_summary(results) -> dict:
+    """Table 1's shape: means over subjects, repetitions and tasks, per method and joint.
+
+    ``results``: ``{run name: (run, result, per-task metrics)}``; each run names its method in
+    ``run.meta["method"]``. A run whose robot failed (diverged, out of workspace, held) is no sample: it is
+    left out of the means and counted in ``runs_excluded``. Returns ``{"methods": {method: {"dsj", "epud",
+    "rmse", "normalized_emg"}: per-joint means}, "runs_excluded": {method: count}}``.
+    """
+    acc, excluded = {}, {}
+    for run, res, metrics in results.values():
+        method = run.meta["method"]
+        d = acc.setdefault(method, {"dsj": [], "epud": [], "rmse": [], "normalized_emg": []})
+        excluded.setdefault(method, 0)
+        if not res.robot_valid.all():
+            excluded[method] += 1
+            continue
+        for m in metrics:
+            for k in d:
+                if m.get(k) is not None:
+                    d[k].append(m[k])
+    return {"methods": {meth: {k: np.mean(np.asarray(v, float), axis=0).tolist() for k, v in d.items() if v}
+                        for meth, d in acc.items()},
+            "runs_excluded": excluded}

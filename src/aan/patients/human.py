@@ -29,20 +29,24 @@ import numpy as np
 from .._validate import ConfigError, choice, finite, nonnegative, vector
 from ..robots.arm2 import Arm2Params
 from ..sim.components import Patient
+from ..sim.layout import Layout
 from ..trajectories.reaching import RoundTripReaching, hermite_joint
 
 LEVELS = ("passive", "positive", "active")
-# packed: K_h (2) | D_h (2) | tau0 (2) | n_sched | lead | q_rest (2) | table offset |
-#         pulse amplitude, width, first time, spacing, count | normal (2) | l1, l2 | schedule (n) | table
-O_NSCHED = 6
-O_LEAD = 7
-O_REST = 8
-O_TABLE_AT = 10
-O_PULSE = 11
-O_NORMAL = 16
-O_LINKS = 18
-O_BRACE = 20  # lo, hi (interior elbow angle, rad), stiffness, damping
-O_SCHED = 24
+# packed row: this head, then the schedule (one mode per operation) and the intention table
+PARAMS = Layout("patients.impedance_human")
+O_KH = PARAMS.field("K_h", 2, unit="N m/rad", doc="stiffness toward the intention, eq. (3)")
+O_DH = PARAMS.field("D_h", 2, unit="N m s/rad", doc="damping toward the intention")
+O_TAU0 = PARAMS.field("tau0", 2, unit="N m", doc="constant torque of the level")
+O_NSCHED = PARAMS.field("n_schedule", doc="operations in the schedule")
+O_LEAD = PARAMS.field("lead", unit="s", doc="how far the active human's intention runs ahead")
+O_REST = PARAMS.field("q_rest", 2, unit="rad", doc="the passive human's rest posture")
+O_TABLE_AT = PARAMS.field("table_offset", doc="offset of the intention table")
+O_PULSE = PARAMS.field("pulse", 5, doc="normal-force pulses: amplitude [N], width [s], first [s], spacing [s], count")
+O_NORMAL = PARAMS.field("normal", 2, doc="unit normal of the task line")
+O_LINKS = PARAMS.field("links", 2, unit="m", doc="l1, l2 of the arm the pulses act through")
+O_BRACE = PARAMS.field("brace", 4, doc="lo, hi (interior elbow angle, rad), stiffness, damping")
+O_SCHED = PARAMS.freeze().size
 
 
 @nb.njit(cache=True, inline="always")
@@ -66,8 +70,8 @@ def _human(ph, t, trial, x, out):
         eh2 = ph[O_REST + 1] - x[1]
         ed1 = -x[2]
         ed2 = -x[3]
-    t1 = ph[4] + ph[0] * eh1 + ph[2] * ed1
-    t2 = ph[5] + ph[1] * eh2 + ph[3] * ed2
+    t1 = ph[O_TAU0] + ph[O_KH] * eh1 + ph[O_DH] * ed1
+    t2 = ph[O_TAU0 + 1] + ph[O_KH + 1] * eh2 + ph[O_DH + 1] * ed2
     a = ph[O_PULSE]
     if a != 0.0:
         width = ph[O_PULSE + 1]
@@ -186,11 +190,13 @@ class ImpedanceHuman(Patient):
         d = task.target - task.start
         normal = np.array([-d[1], d[0]]) / np.linalg.norm(d)
         p = self.pulses
-        head = np.concatenate([self.K_h, self.D_h, self.tau0, [len(self._modes), self.lead], q_rest, [0.0],
-                               [p["amplitude"], p["width"], p["first"], p["spacing"], p["count"]], normal,
-                               [task.l1, task.l2], self.brace])
-        assert len(head) == O_SCHED
-        head[O_TABLE_AT] = O_SCHED + len(self._modes)
+        head = np.zeros(O_SCHED)
+        for o, v in ((O_KH, self.K_h), (O_DH, self.D_h), (O_TAU0, self.tau0), (O_NSCHED, [len(self._modes)]),
+                     (O_LEAD, [self.lead]), (O_REST, q_rest), (O_TABLE_AT, [O_SCHED + len(self._modes)]),
+                     (O_PULSE, [p["amplitude"], p["width"], p["first"], p["spacing"], p["count"]]),
+                     (O_NORMAL, normal), (O_LINKS, [task.l1, task.l2]), (O_BRACE, self.brace)):
+            v = np.asarray(v, float)
+            head[o:o + v.size] = v
         return np.concatenate([head, self._modes, task.packed()])
 
 

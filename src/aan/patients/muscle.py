@@ -12,7 +12,7 @@ the robot), with activations tabulated over each task:
   (calibrated) parameters and the activations recovered from the processed EMG.
 
 The activations do not depend on the state: the subject's neural drive is planned
-per task (see :mod:`aan.scenarios.xu2023`), so they are tabulated before the task.
+per task (see :mod:`aan.patients.xu_subjects`), so they are tabulated before the task.
 Tables are one block per task, (n_tasks, n, M), at a fixed sampling step; a task
 beyond the table uses the last block.
 

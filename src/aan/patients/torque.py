@@ -7,12 +7,26 @@ import numpy as np
 
 from .._validate import finite, vector
 from ..sim.components import Patient
+from ..sim.layout import Layout
+
+
+#: packed row of :class:`ConstantTorque`
+CONSTANT = Layout("patients.constant_torque")
+O_TAU = CONSTANT.field("tau", 2, unit="N m")
+CONSTANT.freeze()
+#: packed row of :class:`CaoPiecewiseTorque`
+PIECEWISE = Layout("patients.cao_piecewise_torque")
+O_T = PIECEWISE.field("trial_period", unit="s")
+O_GAIN = PIECEWISE.field("gain", doc="f_i per trial")
+O_OFFSET = PIECEWISE.field("offset", doc="f_i = gain (trial + offset)")
+O_DIR = PIECEWISE.field("direction", 2, doc="joint weights of the profile")
+PIECEWISE.freeze()
 
 
 @nb.njit(cache=True, inline="always")
 def _constant(ph, t, trial, x, out):
-    out[0] = ph[0]
-    out[1] = ph[1]
+    out[0] = ph[O_TAU]
+    out[1] = ph[O_TAU + 1]
 
 
 class ConstantTorque(Patient):
@@ -46,16 +60,16 @@ class ConstantTorque(Patient):
 
 @nb.njit(cache=True, inline="always")
 def _piecewise(ph, t, trial, x, out):
-    T = ph[0]
-    f = ph[1] * (trial + ph[2])
+    T = ph[O_T]
+    f = ph[O_GAIN] * (trial + ph[O_OFFSET])
     # phase in units of the paper's printed formula, which is written for T = 10 s
     tl = t * (10.0 / T)
     if tl < 5.0:
         v = 0.5 * f * tl + 0.5
     else:
         v = -0.5 * f * (tl - 5.0) + 2.5 * f + 0.5
-    out[0] = ph[3] * v
-    out[1] = ph[4] * v
+    out[0] = ph[O_DIR] * v
+    out[1] = ph[O_DIR + 1] * v
 
 
 class CaoPiecewiseTorque(Patient):
@@ -98,7 +112,10 @@ class CaoPiecewiseTorque(Patient):
         return _piecewise
 
     def packed(self):
-        return np.array([self.trial_period, self.gain, self.offset, *self.direction])
+        p = np.zeros(PIECEWISE.size)
+        p[O_T], p[O_GAIN], p[O_OFFSET] = self.trial_period, self.gain, self.offset
+        p[O_DIR:O_DIR + 2] = self.direction
+        return p
 
     def profile(self, t, trial: int) -> np.ndarray:
         """τ(t) [N m], shape (len(t), 2), evaluated by the compiled kernel."""

@@ -77,11 +77,15 @@ def plot_runs(results, *, title: str | None = None, robot: int = 0):
     return fig
 
 
-def close(fig) -> None:
-    """Release a figure made here (the report makes many)."""
+def save_figure(fig, path, root, alt: str, dpi: int) -> str:
+    """Save ``fig`` to ``path`` (a :class:`pathlib.Path` below ``root``) at ``dpi`` dots per inch, release it, and
+    return its markdown image link: ``alt`` and the path relative to ``root``."""
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
+    return f"![{alt}]({path.relative_to(root).as_posix()})"
 
 
 def plot_result(result, *, title: str | None = None, robot: int = 0):
-    """Figure of a single result (see :meth:`aan.sim.SimulationResult.plot`)."""
+    """The figure of a single :class:`aan.sim.SimulationResult` (Cao 2021 Figs. 4–7 style: s(t), q(t) per trial
+    and mean K per trial)."""
     return plot_runs([result], title=title, robot=robot)

@@ -9,6 +9,8 @@ from ..controllers.cao2021 import stiffness_coefficient
 from ..metrics import trial_metrics
 from ..patients import CaoPiecewiseTorque
 from ..scenarios import get
+from .cells import status_text
+from .xu2023 import ASSUMPTIONS, CALIBRATION_NOTE
 
 NOTES = {
     "cao2021/3.1": """
@@ -129,7 +131,11 @@ Every assumption of these runs (Cases I–III and, with the additions listed the
 * **Bounds.** Not in the paper. From the linearized closed loop at mid-path: the largest effective gain
   L + Q_τ/(1 + (1 + γ)Q_τ) whose eigenvalues keep real parts below −1 1/s; γ ≥ −0.5 (a documented choice);
   L ≥ 0.25 L₀. Both rules hit their bounds within 5 operations (clamps counted above).
-* **Metric.** Eq. (52) is a time mean of the Euclidean distance (not an RMS); both are reported.
+* **Metric.** Eq. (52) is a time mean of the Euclidean distance (not an RMS); both are reported. Eq. (53)'s
+  energy ∫(u₁² + u₂²) dt is that of the robot-level command *as applied*, after the safety stage's
+  saturation and rate limit (`energy`; the tables use it): a loop that saturates cannot report energy it
+  never applied. The literal reading, the SEA's motor input u of eqs. (2)/(9), is its own column
+  (`energy_motor`, in the JSON and Parquet outputs).
 * **Cases II and III** (`han2023/case2`, `case3`) use the same model: Case II a positive human with 5 N
   pulses normal to the path (0.2 s, at 1 s and 3 s of each operation; the paper gives no numbers); Case III the
   schedule passive → positive → active → positive → passive, 6 operations each, bounds derived with the
@@ -195,7 +201,7 @@ def _extra_31():
         cf = closed_form_steady_states(w, 0.01, 10.0, 4)
         m = trial_metrics(get("cao2021/3.1").runs({"interaction_factor": w})[0].execute())
         rows += [(w, i + 1, f"{cf[i]:.5f}", _num(m[i], ".5f", "error_end", 0),
-                  _status(m[i]) if m[i]["error_end"] is None else f"{abs(cf[i] - m[i]['error_end'][0]):.1e}")
+                  status_text(m[i]) if m[i]["error_end"] is None else f"{abs(cf[i] - m[i]['error_end'][0]):.1e}")
                  for i in range(4)]
     t1 = _md_table(("w", "trial", "closed form s₁(T)", "simulated s₁(T)", "|diff|"), rows)
     rows2 = []
@@ -217,18 +223,9 @@ def _fmt(v):
     return "[" + ", ".join(f"{x:.3f}" for x in v) + "]"
 
 
-def _status(m) -> str:
-    """A failed trial's text: its status in capitals, and where the robot stopped."""
-    st = str(m.get("status") or "failed").upper().replace("_", " ")
-    f = m.get("stopped") or {}
-    if f.get("trial") == m.get("trial") and f.get("time") is not None:
-        st += f" at t = {f['time']:.2f} s"
-    return st
-
-
 def _fmt_trial(m, key="error_end"):
     """A trial's vector ``key`` in the tables below, or its status when the trial failed."""
-    return _fmt(m[key]) if m.get(key) is not None else _status(m)
+    return _fmt(m[key]) if m.get(key) is not None else status_text(m)
 
 
 def _num(m, fmt, *path):
@@ -236,7 +233,7 @@ def _num(m, fmt, *path):
     v = m
     for p in path:
         v = None if v is None else v[p]
-    return _status(m) if v is None else format(v, fmt)
+    return status_text(m) if v is None else format(v, fmt)
 
 
 def _extra_32():
@@ -311,7 +308,7 @@ def _failed(rows):
 def _mean_of(m, key, sl, fmt=".2f", scale=1.0):
     """Mean of ``key`` over the rows ``m[sl]``, formatted; a failed row's status instead."""
     bad = _failed(m[sl])
-    return _status(bad) if bad is not None else format(np.mean([r[key] for r in m[sl]]) * scale, fmt)
+    return status_text(bad) if bad is not None else format(np.mean([r[key] for r in m[sl]]) * scale, fmt)
 
 
 def _mm(m, sl):
@@ -336,7 +333,7 @@ def _extra_han_case1():
     for label, ov in (("velocity, eq. (9), k_fast = 3", {}), ("torque, K_t = 3, D_t for ζ = 0.7",
                                                               {"inner_loop": "torque"})):
         sea = SEAParams(inner_loop=ov.get("inner_loop", "velocity"))
-        ctrl = HanController(J=sea.apparent_inertia)
+        ctrl = HanController(model=HAN_LINKS, J=sea.apparent_inertia)  # Table I links, as in the scenarios
         re = stability_scan(SEAArm2(limb_loaded_links(HAN_LINKS, 2.0), sea), passive, ref, ctrl, L_scan)
         re0 = stability_scan(SEAArm2(HAN_LINKS, sea), ConstantTorque([0.0, 0.0]), ref, ctrl, L_none)
         run, res, m = _han_case1(ov)
@@ -371,7 +368,7 @@ def _extra_han_case1():
                        for k in ("Q_tau",))
         rows2.append((label, "/".join(f"{float(memory_factor(0.0, rates[k][0])):.3f}" for k in ("Q_K", "Q_D", "Q_tau")),
                       mf, f"{tau_gain(-0.5, rates['Q_tau']):.2f}", f"{Lb[1]:.2f}",
-                      " ".join(_status(m[i - 1]) if m[i - 1]["cartesian_error_mean"] is None
+                      " ".join(status_text(m[i - 1]) if m[i - 1]["cartesian_error_mean"] is None
                                else f"{m[i - 1]['cartesian_error_mean'] * 1e3:.1f}" for i in ops),
                       f"{_mm(m, slice(0, 4))} → {_mm(m, slice(-4, None))}",
                       f"{_mean_of(m, 'energy', slice(0, 4))} → {_mean_of(m, 'energy', slice(-4, None))}",
@@ -386,17 +383,22 @@ def _extra_han_case1():
     heavy_arm = SEAArm2(limb_loaded_links(HAN_LINKS, 2.0), SEAParams())
     light_arm = SEAArm2(limb_loaded_links(HAN_LINKS, 1.75), SEAParams())
     L3 = np.array([1.0, 2.0, 4.0])
+
+    def table_i():
+        """Han's law with Table I links as its model (without the limb), as in the scenarios."""
+        return HanController(model=HAN_LINKS)
+
     variants = [
         ("the issue's independent simulation", None),
         ("ours: Case I limb (2 kg, K_h = (10, 6), D_h = (3, 2)), model without the limb",
-         (heavy_arm, passive, HanController(), L3)),
+         (heavy_arm, passive, table_i(), L3)),
         ("same, the controller's model includes the 2 kg", (heavy_arm, passive, HanController(model=heavy_arm.links),
                                                             L3)),
-        ("same, the learned τ(t) as extra gain (γ = 0: +0.95)", (heavy_arm, passive, HanController(),
+        ("same, the learned τ(t) as extra gain (γ = 0: +0.95)", (heavy_arm, passive, table_i(),
                                                                  L3 + tau_gain(0.0, (20.0, 20.0)))),
         ("Case I limb without K_h, D_h (mass only)", (heavy_arm, ImpedanceHuman(ref, level="passive", K_h=(0, 0),
-                                                                                D_h=(0, 0)), HanController(), L3)),
-        ("**light limb (1.75 kg, K_h = (3, 2), D_h = (0.8, 0.5))**", (light_arm, light, HanController(), L3)),
+                                                                                D_h=(0, 0)), table_i(), L3)),
+        ("**light limb (1.75 kg, K_h = (3, 2), D_h = (0.8, 0.5))**", (light_arm, light, table_i(), L3)),
     ]
     rows3 = []
     for label, args in variants:
@@ -415,16 +417,10 @@ EXTRA_ANALYSES = {"cao2021/3.1": _extra_31, "cao2021/3.2": _extra_32, "cao2021/3
                   "cao2021/3.4": _extra_34, "han2023/case1": _extra_han_case1}
 
 
-def _shared_notes():
-    from ..scenarios.xu2023 import ASSUMPTIONS, CALIBRATION_NOTE
-
-    return {
-        # anchor: (scenario id prefix, title ("" for none), text); reproduce() states each once, after the
-        # first section whose id starts with the prefix, and the sections link to the anchor
-        "xu2023-emg-calibration": ("xu2023/", "EMG calibration (every `xu2023/*` section).", CALIBRATION_NOTE),
-        "xu2023-assumptions": ("xu2023/", "", ASSUMPTIONS),
-    }
-
-
-#: notes several sections share, stated once per report (see :func:`_shared_notes`)
-SHARED_NOTES = _shared_notes()
+#: notes several sections share, stated once per report: anchor -> (scenario id prefix, title ("" for none),
+#: text); :func:`aan.report.render.shared_note_lines` states each after the first section whose id starts with
+#: the prefix, and the sections link to the anchor
+SHARED_NOTES = {
+    "xu2023-emg-calibration": ("xu2023/", "EMG calibration (every `xu2023/*` section).", CALIBRATION_NOTE),
+    "xu2023-assumptions": ("xu2023/", "", ASSUMPTIONS),
+}

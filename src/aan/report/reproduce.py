@@ -28,8 +28,8 @@ from ..outputs import OutputDir, check_out_dir
 from ..provenance import provenance, seeds_of
 from ..scenarios import all_scenarios, get
 from .claims import claims_for, claims_table
-from .figures import close, plot_runs
-from .notes import EXTRA_ANALYSES, NOTES, SHARED_NOTES
+from .notes import EXTRA_ANALYSES, NOTES
+from .render import shared_note_lines, variant_lines
 
 REPORT, METRICS, TIMING = "report.md", "metrics.json", "timing.json"
 #: format of metrics.json (2: ``{"metrics_version", "scenarios": {id: {provenance, claims, variants}}}``)
@@ -74,24 +74,6 @@ def anchor(scenario_id: str) -> str:
     return "".join(c if c.isalnum() else "-" for c in scenario_id).strip("-").lower()
 
 
-def _status(m: dict) -> str:
-    """A failed trial's cell text: its status in capitals (``DIVERGED``, ``OUT OF WORKSPACE``, ...) and, in the
-    trial where the robot stopped, when."""
-    st = str(m.get("status") or "failed").upper().replace("_", " ")
-    f = m.get("stopped") or {}
-    if f.get("trial") == m.get("trial") and f.get("time") is not None:
-        st += f" at t = {f['time']:.2f} s"
-    return st
-
-
-def _fmt_vec(v, nd=3):
-    return "–" if v is None else "[" + ", ".join("–" if x is None else f"{x:.{nd}f}" for x in v) + "]"
-
-
-def _fmt_mat(m, nd=3):
-    return "–" if m is None else "[" + "; ".join(", ".join(f"{x:.{nd}f}" for x in row) for row in m) + "]"
-
-
 def select(scenario_ids=None) -> list:
     """The scenarios to reproduce (all when ``None``), each variant's settings checked; raises
     :class:`ConfigError` (one line) for an unknown id or a bad variant, before any work."""
@@ -132,38 +114,6 @@ def run_variant(scenario, overrides, progress=None):
     return out
 
 
-def _table(metrics, expected):
-    lines = ["| trial | s(T) ours | s(T) paper | mean K ours | mean K paper | mean τ_i ours | w |",
-             "|---|---|---|---|---|---|---|"]
-    n = len(metrics)
-    for i, m in enumerate(metrics):
-        pe = expected.get("error_end") if expected else None
-        paper_e = _fmt_vec(pe[i]) if pe and i < len(pe) else "–"
-        pk = expected.get("stiffness_mean_last") if expected else None
-        paper_k = _fmt_mat(pk) if (pk and i == n - 1) else "–"
-        if m.get("status", "ok") != "ok" or m.get("error_end") is None:
-            lines.append(f"| {i + 1} | {_status(m)} | {paper_e} | – | {paper_k} | – | – |")
-            continue
-        K = _fmt_mat(m["stiffness_mean"]) if m.get("stiffness_mean") is not None else "–"
-        w = "–" if m.get("w") is None else f"{m['w']:.4f}"
-        lines.append(f"| {i + 1} | {_fmt_vec(m['error_end'])} | {paper_e} | {K} | {paper_k} | "
-                     f"{_fmt_vec(m['interaction_mean'])} | {w} |")
-    return "\n".join(lines)
-
-
-def _safety_line(res) -> str | None:
-    events = res.counters.sum(axis=(0, 1))
-    counts = res.summary_counts() if hasattr(res, "summary_counts") else None
-    failed = {k: v for k, v in (counts or {}).items() if k not in ("robots", "ok") and v}
-    if events.any() or res.diverged.any() or failed:
-        text = (f"Safety stage: {dict(zip(res.counter_names, events.tolist()))}, "
-                f"diverged trials: {int(res.diverged.sum())}")
-        if failed:
-            text += ", failed robots: " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in failed.items())
-        return text + "."
-    return None
-
-
 def _parquet(res, path: Path, variant: str, overrides: dict) -> None:
     """The per-trial table with its provenance (the run's, plus the variant) as schema metadata."""
     res.to_parquet(path, metadata={"variant": variant, "overrides": overrides, "written_by": "aan reproduce"})
@@ -199,22 +149,11 @@ def _section(sc, stage: Path, progress: Progress, extras: bool, timing: dict) ->
         for run, res, metrics in results:
             _parquet(res, vdir / f"{run.name}_trials.parquet", vlabel, overrides)
             entry["runs"][run.name] = metrics
-        if sc.run_summary is not None:
-            entry["summary"] = sc.run_summary({run.name: (run, res, m) for run, res, m in results})
+        summary = sc.summary({run.name: (run, res, m) for run, res, m in results})
+        if summary is not None:
+            entry["summary"] = summary
         data[vlabel] = entry
-        if sc.report is not None:
-            lines += sc.report(vlabel, results, expected, vdir, stage)
-        else:
-            f = plot_runs([r for _, r, _ in results], title=f"{sc.id} — {vlabel}")
-            fig_path = vdir / "figure.png"
-            f.savefig(fig_path, dpi=110)
-            close(f)
-            lines += [f"![{sc.id} {vlabel}]({fig_path.relative_to(stage).as_posix()})", ""]
-            for run, res, metrics in results:
-                lines += [f"**{run.label}** (`{run.name}`)", "", _table(metrics, expected.get(run.name, {})), ""]
-                safety = _safety_line(res)
-                if safety:
-                    lines += [safety, ""]
+        lines += variant_lines(sc, vlabel, results, expected, vdir, stage)
         timing["variants"][vlabel] = round(time.perf_counter() - tv, 3)
     if sc.id in NOTES:
         lines += ["**Deviations and choices.**", "", NOTES[sc.id].strip(), ""]
@@ -250,11 +189,7 @@ def reproduce(out_dir, *, scenario_ids=None, progress: Progress | None = None, e
             progress.scenario_started(sc, k, len(scenarios))
             timing["scenarios"][sc.id] = t_sc = {"variants": {}}
             lines, entry = _section(sc, stage, progress, extras, t_sc)
-            for key, (prefix, title, text) in SHARED_NOTES.items():
-                if sc.id.startswith(prefix) and key not in said:
-                    said.add(key)
-                    lines += [f'<a id="{key}"></a>', "", *([f"**{title}**", ""] if title else []), text.strip(), ""]
-            sections += lines
+            sections += lines + shared_note_lines(sc.id, said)
             metrics[sc.id] = entry
             t_sc["wall_s"] = round(time.perf_counter() - t0, 3)
             progress.scenario_done(sc, t_sc["wall_s"])

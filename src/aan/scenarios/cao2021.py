@@ -1,16 +1,16 @@
-"""Cao et al. 2021 §3 reproductions: ``cao2021/3.1`` … ``cao2021/3.4``."""
+"""Cao et al. 2021 §3 reproductions: ``cao2021/3.1`` … ``cao2021/3.4``.
+
+Settings, builders, published values and registration; the builders import the engine and the parts
+when called (the registry is lazy), the report section is :mod:`aan.report.cao2021`.
+"""
 
 from __future__ import annotations
 
-from ..controllers import CaoController, ErrorFactor, FixedFactor, MinimalAANController, TorqueFactor
-from ..observers import MomentumObserver
-from ..patients import CaoPiecewiseTorque, ConstantTorque
-from ..robots import Arm2
-from ..sim import SafetyConfig, SimOptions
-from ..trajectories import Setpoint
 from .registry import Run, Scenario, Setting, register
 
 PAPER = "Cao, Cheng, Yang & Dong 2021, Sci. China Tech. Sci. 64:836-846"
+#: every Cao scenario's report section: the Figs. 4–7-style figure and per-trial tables
+REPORT = "aan.report.cao2021:section"
 
 S = Setting
 
@@ -87,6 +87,8 @@ def _common(runs: str = "single", **overrides) -> dict[str, Setting]:
 
 
 def _factor(v):
+    from ..controllers import ErrorFactor, FixedFactor, TorqueFactor
+
     if v["factor"] == "fixed":
         return FixedFactor(v["interaction_factor"])
     if v["factor"] == "torque":
@@ -94,7 +96,13 @@ def _factor(v):
     return ErrorFactor(v["r_star"], signal=v["error_signal"], w_first=v["w_first"])
 
 
-def _parts(v):
+def _run(v, name, label, controller) -> Run:
+    """One run of ``controller`` on the planar arm, with the settings' patient, set-point, options and safety."""
+    from ..patients import CaoPiecewiseTorque, ConstantTorque
+    from ..robots import Arm2
+    from ..sim import SafetyConfig, SimOptions
+    from ..trajectories import Setpoint
+
     if v["torque_profile"] == "constant":
         patient = ConstantTorque(v["interaction_torque"])
     else:
@@ -102,17 +110,20 @@ def _parts(v):
     options = SimOptions(dt=v["dt"], trial_period=v["trial_period"], trials=v["trials"], reset=True,
                          control=v["control"], record_every=v["record_every"])
     safety = SafetyConfig(torque_limit=(v["torque_limit"],) * 2)
-    return patient, options, safety
+    return Run(name, label, Arm2(), patient, Setpoint(v["q_desired"]), controller, v["q0"], v["qd0"], options,
+               safety)
 
 
 def _cao_run(v, name, label, observer: bool) -> Run:
-    patient, options, safety = _parts(v)
+    from ..controllers import CaoController
+    from ..observers import MomentumObserver
+
     obs = None
     if observer:
         obs = MomentumObserver(A=v["observer_A"], Q_tau=v["observer_Q"], R_e=v["observer_R"])
     ctrl = CaoController(factor=_factor(v), gamma=v["gamma"], stiffness_initial=v["stiffness_initial"],
                          s_source=v["s_source"], observer=obs)
-    return Run(name, label, Arm2(), patient, Setpoint(v["q_desired"]), ctrl, v["q0"], v["qd0"], options, safety)
+    return _run(v, name, label, ctrl)
 
 
 def _build_single(v):
@@ -126,13 +137,13 @@ def _build_33(v):
 
 
 def _build_34(v):
-    patient, options, safety = _parts(v)
+    from ..controllers import MinimalAANController
+
     mann = MinimalAANController(r_star=v["r_star"], gain_initial=v["stiffness_initial"],
                                 error_signal=v["mann_error_signal"], exponent=v["mann_exponent"],
                                 law=v["mann_law"])
     return [_cao_run(v, "cao", "eq. (3) + eq. (7), error-driven w", False),
-            Run("mann", "eq. (31): minimal AAN", Arm2(), patient, Setpoint(v["q_desired"]), mann,
-                v["q0"], v["qd0"], options, safety)]
+            _run(v, "mann", "eq. (31): minimal AAN", mann)]
 
 
 # ---- published values (Cao 2021 §3) --------------------------------------------------------------
@@ -155,14 +166,14 @@ E34 = {"cao": {"error_end": [[1.513, 0], [1.666, 0], [1.348, 0], [1.131, 0]],
 
 register(Scenario(
     id="cao2021/3.1", version=1, title="Effectiveness of the interaction factor (fixed w)", paper=PAPER,
-    settings=_common(), build=_build_single, primary="cao", figure="Fig. 4",
+    settings=_common(), build=_build_single, primary="cao", figure="Fig. 4", report=REPORT,
     expected={"variants": {"w=0.4": {"interaction_factor": 0.4}, "w=0.6": {"interaction_factor": 0.6}},
               "values": E31},
 ))
 register(Scenario(
     id="cao2021/3.2", version=1, title="Time-varying interaction torque, torque-driven w", paper=PAPER,
     settings=_common(factor="torque", torque_profile="piecewise"), build=_build_single, primary="cao",
-    figure="Fig. 5",
+    figure="Fig. 5", report=REPORT,
     expected={"variants": {"printed profile (offset 1)": {},
                            "paper's means (offset 2)": {"torque_factor_offset": 2.0}},
               "values": {"printed profile (offset 1)": E32, "paper's means (offset 2)": E32}},
@@ -170,11 +181,13 @@ register(Scenario(
 register(Scenario(
     id="cao2021/3.3", version=1, title="Effectiveness of the force estimation", paper=PAPER,
     settings=_common("observer_pair", observer=True), build=_build_33, primary="observer", figure="Fig. 6",
+    report=REPORT,
     expected={"variants": {"default": {}}, "values": {"default": E33}},
 ))
 register(Scenario(
     id="cao2021/3.4", version=1, title="Comparison with the minimal AAN controller", paper=PAPER,
     settings=_common("mann", factor="error", w_first=0.4), build=_build_34, primary="cao", figure="Fig. 7",
+    report=REPORT,
     expected={"variants": {"law as written": {},
                            "published computation (q1 at trial end)": {"error_signal": "q1_end"}},
               "values": {"law as written": E34, "published computation (q1 at trial end)": E34}},

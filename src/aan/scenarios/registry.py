@@ -4,19 +4,27 @@ A :class:`Scenario` is a named recipe: typed settings (each with a unit, a
 source and a default), a builder that turns settings into one or more
 :class:`Run` objects, and the paper's published values kept beside it for the
 report. Any change of behaviour bumps ``version``.
+
+The registry is lazy: a scenario is declared with plain values, and everything heavy is loaded on use.
+Its builder imports the engine, robots and controllers inside the call, and its hooks (metrics, run
+summary, report section) are named as entry points ``"package.module:function"``, imported by
+:func:`entry_point` when called. Listing or showing scenarios imports no numba, scipy or MuJoCo.
 """
 
 from __future__ import annotations
 
+import importlib
 import json
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
 from .._validate import ConfigError, cut, excerpt
-from ..sim import SafetyConfig, SimOptions, SimulationResult, simulate
+
+if TYPE_CHECKING:
+    from ..sim import SafetyConfig, SimOptions, SimulationResult
 
 
 #: the kinds of :class:`Setting` value
@@ -182,6 +190,8 @@ class Run:
     provenance: dict = field(default_factory=dict)
 
     def execute(self, progress: Callable | None = None) -> SimulationResult:
+        from ..sim import simulate
+
         res = simulate(self.robot, self.patient, self.reference, self.controller,
                        q0=self.q0, qd0=self.qd0, options=self.options, safety=self.safety,
                        robot_params=self.robot_params, progress=progress)
@@ -192,7 +202,8 @@ class Run:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A registered, versioned reproduction."""
+    """A registered, versioned reproduction: plain declared values, a builder that imports what it wires when
+    called, and hooks named as entry points (see the module docstring)."""
 
     id: str
     version: int
@@ -204,14 +215,17 @@ class Scenario:
     expected: dict = field(default_factory=dict)
     notes: str = ""
     figure: str = ""
-    #: per-trial metrics of a result (default: Cao's, :func:`aan.metrics.trial_metrics`)
-    metrics: Callable | None = None
-    #: report hook (variant label, [(run, result, metrics)], expected, folder) -> markdown lines;
-    #: default: Cao-style table and Figs. 4–7-style figure
-    report: Callable | None = None
-    #: extra top-level keys of ``aan run --json`` (and tables in text mode): {name: (run, result, metrics)} -> dict,
-    #: e.g. per-subject statistics; may not replace the standard keys (scenario, version, settings, trials, runs)
-    run_summary: Callable | None = None
+    #: entry point of the per-trial metrics of a result, ``(result) -> [row per trial]`` (default: Cao's,
+    #: :func:`aan.metrics.trial_metrics`)
+    metrics: str | None = None
+    #: entry point of the report section of a variant, ``(scenario, variant label, [(run, result, metrics)],
+    #: expected values, folder, root folder) -> markdown lines`` (figures saved into folder, linked relative to
+    #: root); :mod:`aan.report.render` draws it for ``aan reproduce`` and ``aan run --out``; none: no section
+    report: str | None = None
+    #: entry point of the extra top-level keys of ``aan run --json`` (and tables in text mode), and of the
+    #: variant's ``summary`` in ``metrics.json``: ``({name: (run, result, metrics)}) -> dict``, e.g. per-subject
+    #: statistics; may not replace the standard keys (scenario, version, settings, trials, runs)
+    run_summary: str | None = None
 
     def trial_metrics(self, result) -> list[dict]:
         """Per-trial metrics of robot 0; a failed trial's numbers are ``None`` (see
@@ -219,7 +233,11 @@ class Scenario:
         from ..metrics import trial_metrics
         from ..metrics.trial import mark_status
 
-        return mark_status((self.metrics or trial_metrics)(result), result)
+        return mark_status((entry_point(self.metrics) if self.metrics else trial_metrics)(result), result)
+
+    def summary(self, results: dict) -> dict | None:
+        """The :attr:`run_summary` of ``{run name: (run, result, metrics)}``, or ``None`` without one."""
+        return entry_point(self.run_summary)(results) if self.run_summary else None
 
     def resolve(self, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
         """Defaults merged with ``overrides`` (values, or CLI strings read as JSON); builds nothing.
@@ -273,13 +291,26 @@ class Scenario:
 
 
 _REGISTRY: dict[str, Scenario] = {}
+#: the hooks of a :class:`Scenario` that name an entry point
+HOOKS = ("metrics", "report", "run_summary")
+
+
+def entry_point(ref: str) -> Callable:
+    """The function an entry point ``"package.module:function"`` names, importing its module."""
+    module, _, name = ref.partition(":")
+    return getattr(importlib.import_module(module), name)
 
 
 def register(scenario: Scenario) -> Scenario:
-    """Add ``scenario`` to the registry (builds nothing); a duplicate id or a setting whose ``applies`` or
-    ``steps_of`` names no suitable setting of the scenario is a ValueError (a scenario bug)."""
+    """Add ``scenario`` to the registry (builds and imports nothing); a duplicate id, a hook that is not an entry
+    point ``"module:function"``, or a setting whose ``applies`` or ``steps_of`` names no suitable setting of the
+    scenario is a ValueError (a scenario bug)."""
     if scenario.id in _REGISTRY:
         raise ValueError(f"scenario {scenario.id!r} is already registered")
+    for hook in HOOKS:
+        ref = getattr(scenario, hook)
+        if ref is not None and (not isinstance(ref, str) or not all(ref.partition(":")[::2])):
+            raise ValueError(f"{scenario.id}: {hook} must be an entry point 'package.module:function', got {ref!r}")
     settings = scenario.settings
     for key, s in settings.items():
         for mode, allowed in s.applies.items():

@@ -203,9 +203,3 @@ class SimulationResult:
         import pyarrow.parquet as pq
 
         pq.write_table(self.trial_table(metadata), str(path))
-
-    def plot(self, *, title: str | None = None, robot: int = 0):
-        """Figures in the style of Cao 2021 Figs. 4–7: s(t), q(t) per trial and mean K per trial."""
-        from ..report.figures import plot_result
-
-        return plot_result(self, title=title, robot=robot)
