@@ -634,10 +634,13 @@ def load_mutants(m: Module) -> list[Mutant]:
 
 
 def load_verdicts() -> list[dict]:
-    if not VERDICTS.exists():
-        return []
-    with open(VERDICTS, "rb") as f:
-        return tomllib.load(f).get("verdict", [])
+    """The verdicts of ``mutation/verdicts.toml`` and of ``mutation/verdicts.d/*.toml`` (one file per module)."""
+    out = []
+    for path in [VERDICTS, *sorted((VERDICTS.parent / "verdicts.d").glob("*.toml"))]:
+        if path.exists():
+            with open(path, "rb") as f:
+                out += tomllib.load(f).get("verdict", [])
+    return out
 
 
 def verdict_for(mu: Mutant, verdicts: list[dict], source_lines: list[str]) -> dict | None:
