@@ -123,7 +123,9 @@ def test_interrupted_run_leaves_the_earlier_output_untouched(cao_out, tmp_path):
         assert "running" in line
         time.sleep(2.0)  # inside the simulation
         p.send_signal(signal.SIGINT)
-        rc = p.wait(timeout=60)
+        # read what it still writes (its progress and the interrupt message): a full pipe would block it
+        p.communicate(timeout=60)
+        rc = p.returncode
     finally:
         if p.poll() is None:
             p.kill()
