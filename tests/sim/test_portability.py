@@ -17,7 +17,7 @@ import pytest
 from scipy.optimize import fsolve
 
 from aan._validate import ConfigError
-from aan.controllers import (AdmittanceController, CaoController, FixedFactor, HanController, ImpedanceController,
+from aan.controllers import (AdmittanceController, AdmittanceGains, CaoController, FixedFactor, HanController, ImpedanceController,
                              MinimalAANController, NoEstimate, ObserverEstimate, XuController, XuGains)
 from aan.observers import MomentumObserver
 from aan.patients import ConstantTorque
@@ -33,10 +33,14 @@ Q0 = np.array([0.5, 0.6])
 ROBOTS = {"Arm2": Arm2, "SEAArm2": SEAArm2, "HipKneeRobot": HipKneeRobot}
 
 
-def _xu(estimate):
+#: K_D of the Slotine–Li loops in the matrix: Xu's 20 N m s/rad is linearly unstable on the SEA arm (below)
+KD_PORTABLE = 2.0
+
+
+def _xu(estimate, KD=KD_PORTABLE):
     return XuController(reference=Sinusoid(period=2.0, offset=Q0, amp=(0.1, 0.1)),
                         required_torque=lambda t: np.tile([5.0, 5.0], (np.size(t), 1)), estimate=estimate,
-                        gains=XuGains())
+                        gains=XuGains(KD0=(KD, KD)))
 
 
 CONTROLLERS = {
@@ -46,7 +50,7 @@ CONTROLLERS = {
     "han": lambda: HanController(),
     "xu (no estimate)": lambda: _xu(NoEstimate()),
     "xu (momentum observer)": lambda: _xu(ObserverEstimate()),
-    "admittance": lambda: AdmittanceController(),
+    "admittance": lambda: AdmittanceController(gains=AdmittanceGains(KD=(KD_PORTABLE, KD_PORTABLE))),
     "impedance": lambda: ImpedanceController(K=5.0, D=1.0),
 }
 PAIRS = [(c, r) for c in CONTROLLERS for r in ROBOTS]
@@ -80,6 +84,23 @@ def test_every_controller_runs_on_every_robot_through_the_same_kernels(cname, rn
     assert np.all(np.isfinite(x))
     assert np.abs(x[:2] - Q0).max() < 0.5   # near the reference after 0.2 s
     assert np.abs(x[2:4]).max() < 10.0
+
+
+def test_xu_default_damping_is_unstable_on_the_sea_arm():
+    """A portability finding: Xu's K_D = 20 N m s/rad (its hip–knee value) acts through the SEA arm's springs and
+    its inner loop; the linearized loop at rest has an eigenvalue with real part ≈ +7 1/s. K_D = 2 is stable.
+    (A comparison on the SEA arm must tune K_D for it.)"""
+    from aan.sim.linearize import max_real_eigenvalue
+
+    robot = SEAArm2()
+    x = robot.initial_state(Q0[None], np.zeros((1, 2)), robot.packed()[None])[0]
+    re = {}
+    for kd in (20.0, KD_PORTABLE):
+        ctrl = _xu(NoEstimate(), KD=kd)
+        f = closed_loop_rhs(robot, ConstantTorque([0.5, -0.3]), Sinusoid(period=2.0, offset=Q0, amp=(0.1, 0.1)),
+                            ctrl, ctrl.adapter(1).before_trial(0, [])[0][0])
+        re[kd] = max_real_eigenvalue(f, 0.0, x)
+    assert re[20.0] > 1.0 and re[KD_PORTABLE] < -1.0, re
 
 
 @pytest.mark.slow
@@ -121,11 +142,13 @@ def test_impedance_equilibrium_is_tau_over_K_on_every_robot(rname):
 @pytest.mark.slow
 @pytest.mark.parametrize("rname", ROBOTS)
 def test_impedance_settles_at_tau_over_K_in_the_engine(rname):
-    """The same oracle by simulation: 40 s from rest (Coulomb friction near rest makes the hip–knee creep)."""
-    res = simulate(ROBOTS[rname](), ConstantTorque(TAU), Setpoint(Q0), ImpedanceController(K=K_PD, D=1.0),
+    """The same oracle by simulation: 40 s from rest. The hip–knee's Coulomb friction acts near rest as a damping
+    of ~100 N m s/rad, so it gets an 8 times stiffer K to settle (time constant ~2.5 s instead of ~20 s)."""
+    K = K_PD * (8.0 if rname == "HipKneeRobot" else 1.0)
+    res = simulate(ROBOTS[rname](), ConstantTorque(TAU), Setpoint(Q0), ImpedanceController(K=K, D=1.0),
                    q0=Q0, qd0=[0.0, 0.0], options=SimOptions(trial_period=40.0, trials=1, record_every=0))
     assert res.valid.all()
-    np.testing.assert_allclose(res.summaries[0].get("final", "e1", "e2")[0], np.linalg.solve(K_PD, TAU), atol=2e-4)
+    np.testing.assert_allclose(res.summaries[0].get("final", "e1", "e2")[0], np.linalg.solve(K, TAU), atol=2e-4)
 
 
 # ---------------------------------------------------------------------------------------------
