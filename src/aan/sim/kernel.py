@@ -22,8 +22,8 @@ Kernel ABI (all arrays float64, 1-D rows of the batch; kernels allocate nothing)
   given d = dynamics(pm, x) with the controller's model parameters pm, ``pst`` the controller's
   static block (one for the batch) and ``trial`` the trial index
 
-``d`` follows :data:`aan.sim.layout.DYN` and is zeroed once per robot, so a field the robot
-does not fill (friction) reads 0. The dynamics are evaluated once per RK4 stage; when the
+``d`` follows :data:`aan.sim.layout.DYN`; its friction fields are zeroed once per robot, so on a
+robot that does not fill them they read 0. The dynamics are evaluated once per RK4 stage; when the
 controller's model equals the plant (``shared``), one evaluation serves both (trig dominates
 the cost of a step). ``w`` is the controller's scratch row, sized from its declared layout
 (``n_scratch``) and zeroed at every trial start.
@@ -37,7 +37,7 @@ import math
 import numba as nb
 
 from ._stack import stack_array
-from .layout import D_KIN, D_KIN_REF, N_DYN
+from .layout import D_F1, D_F2, D_KIN, D_KIN_REF, N_DYN
 from .safety import C_SENSOR_HOLD, hold_command, inside_workspace, limit_command, sensors_ok
 
 #: Result of a robot's trial in ``status``: 0 ok, 1 diverged (state became non-finite),
@@ -173,8 +173,15 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
             psig = stack_array(n_psig)
             for j in range(nx):
                 x[j] = x0[b, j]
-            for a in (dx, zd, kk, u, u_last, sig, acc, cs, pout, pprev, w, dp, dm):
+            for a in (dx, zd, kk, u, u_last, sig, acc, cs, pout, pprev, w):
                 fill(a, 0.0)
+            # the friction fields read 0 on a robot that does not fill them; zeroed by constant index, not by a
+            # loop, so that LLVM keeps the dynamics cache in registers (a loop over it costs ~10 % of a step);
+            # the kinematics fields are written by the engine before any law that needs them reads them
+            dp[D_F1] = 0.0
+            dp[D_F2] = 0.0
+            dm[D_F1] = 0.0
+            dm[D_F2] = 0.0
             # parameter arrays have one row per robot, or a single row shared by the batch
             pmb = pm[b * s_pm]
             shb = shared[b * s_sh]
