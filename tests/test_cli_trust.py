@@ -114,7 +114,10 @@ def test_interrupted_run_leaves_the_earlier_output_untouched(cao_out, tmp_path):
     before = (out / MANIFEST).read_text()
     p = subprocess.Popen([sys.executable, "-m", "aan.cli", "run", "cao2021/3.1", "--out", str(out),
                           "--set", "trials=100000", "--set", "trial_period=1"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         # a suite started in the background (`make test &`, nohup) ignores SIGINT, and a child
+                         # inherits that: give the run Ctrl-C's default, as in a terminal
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 120
         line = ""

@@ -64,6 +64,20 @@ def _initial(robot, ctrl):
     return np.concatenate([x[0], z[0]])
 
 
+def _rk4(f, x, steps, each=None, h=1e-3):
+    """``steps`` classical RK4 steps of ẋ = f(t, x) from t = 0 (``each(t, x)`` before every step)."""
+    for k in range(steps):
+        t = k * h
+        if each is not None:
+            each(t, x)
+        k1 = f(t, x)
+        k2 = f(t + h / 2, x + h / 2 * k1)
+        k3 = f(t + h / 2, x + h / 2 * k2)
+        k4 = f(t + h, x + h * k3)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
 @pytest.mark.parametrize("cname,rname", PAIRS)
 def test_every_controller_runs_on_every_robot_through_the_same_kernels(cname, rname):
     """One short trial (0.2 s, RK4 at 1 ms) of the Python-composed closed loop: finite and bounded; the
@@ -73,14 +87,7 @@ def test_every_controller_runs_on_every_robot_through_the_same_kernels(cname, rn
     pc = ctrl.adapter(1).before_trial(0, [])[0][0]
     f = closed_loop_rhs(robot, ConstantTorque([0.5, -0.3]), reference, ctrl, pc)
     x = _initial(robot, ctrl)
-    h = 1e-3
-    for k in range(200):
-        t = k * h
-        k1 = f(t, x)
-        k2 = f(t + h / 2, x + h / 2 * k1)
-        k3 = f(t + h / 2, x + h / 2 * k2)
-        k4 = f(t + h, x + h * k3)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    x = _rk4(f, x, 200)
     assert np.all(np.isfinite(x))
     assert np.abs(x[:2] - Q0).max() < 0.5   # near the reference after 0.2 s
     assert np.abs(x[2:4]).max() < 10.0
@@ -321,14 +328,7 @@ def test_xu_with_the_momentum_observer_estimates_the_patients_torque(rname):
     pc = ctrl.adapter(1).before_trial(0, [])[0][0]
     f = closed_loop_rhs(robot, ConstantTorque(TAU), reference, ctrl, pc)
     x = _initial(robot, ctrl)
-    h = 1e-3
-    for k in range(2000):
-        t = k * h
-        k1 = f(t, x)
-        k2 = f(t + h / 2, x + h / 2 * k1)
-        k3 = f(t + h / 2, x + h / 2 * k2)
-        k4 = f(t + h, x + h * k3)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    x = _rk4(f, x, 2000)
     oz = robot.nx
     np.testing.assert_allclose(x[oz + 2:oz + 4], TAU, atol=5e-3)
     assert np.abs(x[2:4]).max() > 0.05   # the leg moved (friction was not zero)
@@ -365,14 +365,10 @@ def test_every_patient_runs_on_every_robot(pname, rname):
     f = closed_loop_rhs(robot, patient, Setpoint(Q0), ctrl, ctrl.params())
     x = _initial(robot, ctrl)
     th = np.empty(2)
-    h = 1e-3
-    for k in range(200):
-        t = k * h
+
+    def check(t, x):
         patient.kernel(np.atleast_2d(patient.packed())[0], t, 0.0, x, th)
         assert np.all(np.isfinite(th))
-        k1 = f(t, x)
-        k2 = f(t + h / 2, x + h / 2 * k1)
-        k3 = f(t + h / 2, x + h / 2 * k2)
-        k4 = f(t + h, x + h * k3)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    x = _rk4(f, x, 200, check)
     assert np.all(np.isfinite(x)) and np.abs(x[:2] - Q0).max() < 1.0
