@@ -210,10 +210,6 @@ class Arm2(Robot):
     #: entries of ``packed()`` that the dynamics kernel reads (a controller model has these)
     n_model_params = N_PARAMS
 
-    def initial_state(self, q0: np.ndarray, qd0: np.ndarray, packed: np.ndarray) -> np.ndarray:
-        """x = [q, q̇] at a trial start, (B, 4), from q0, qd0 (B, 2)."""
-        return np.concatenate([q0, qd0], axis=1)
-
     # -- numpy-level helpers (not for the hot loop) --------------------------
     def dynamics(self, q, qd):
         """Return M (2,2), C (2,2), G (2,) at (q, q̇)."""

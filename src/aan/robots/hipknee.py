@@ -264,9 +264,6 @@ class HipKneeRobot(Robot):
         J[..., 1, 1] = -b.length * np.sin(sh)
         return J
 
-    def initial_state(self, q0: np.ndarray, qd0: np.ndarray, packed: np.ndarray) -> np.ndarray:
-        return np.concatenate([q0, qd0], axis=1)
-
     # -- numpy-level helpers --------------------------------------------------
     def dynamics(self, q, qd):
         """M (2,2), C (2,2), G (2,) and friction f (2,) at (q, q̇) in hip/knee-flexion coordinates."""

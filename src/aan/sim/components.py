@@ -100,6 +100,16 @@ class Robot(ABC):
         return out
 
 
+def static_block(controller) -> np.ndarray:
+    """The controller's static block as the kernels get it: 1-D, finite, contiguous, at least one entry."""
+    pst = np.ascontiguousarray(np.atleast_1d(np.asarray(controller.static_packed(), dtype=float)))
+    if pst.ndim != 1:
+        raise ConfigError(f"{type(controller).__name__}.static_packed() must be 1-D, got shape {pst.shape}")
+    if not np.all(np.isfinite(pst)):
+        raise ConfigError(f"{type(controller).__name__}'s static block contains non-finite values")
+    return pst if pst.size else np.zeros(1)
+
+
 def check_compatible(robot, controller, patient=None) -> None:
     """Raise a one-line :class:`ConfigError` naming what ``controller`` needs and ``robot`` lacks."""
     offers = frozenset(getattr(robot, "offers", ("dynamics",)))

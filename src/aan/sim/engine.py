@@ -17,7 +17,7 @@ import numpy as np
 
 from .._validate import ConfigError, choice, positive
 from ..provenance import provenance
-from .components import Controller, Patient, Reference, TrialSummary, check_compatible
+from .components import Controller, Patient, Reference, TrialSummary, check_compatible, static_block
 from .kernel import build_trial_kernel, kin_none, plant_signals_none
 from .result import SimulationResult
 from .safety import COUNTER_NAMES, N_COUNTERS, SafetyConfig
@@ -239,13 +239,7 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
                               f"{type(robot).__name__}'s dynamics read {n_model} (a model of another robot?)")
         pm = _batched("controller model params", pm, n_model)
         pm = _rows(pm, pm.shape[0])
-    pst = np.ascontiguousarray(np.atleast_1d(np.asarray(controller.static_packed(), dtype=float)))
-    if pst.ndim != 1:
-        raise ConfigError(f"{type(controller).__name__}.static_packed() must be 1-D, got shape {pst.shape}")
-    if pst.size == 0:
-        pst = np.zeros(1)
-    elif not np.all(np.isfinite(pst)):
-        raise ConfigError(f"{type(controller).__name__}'s static block contains non-finite values")
+    pst = static_block(controller)
     # one dynamics evaluation per stage serves plant and controller when the model is exact
     # (the dynamics kernel reads the first n_model entries of the plant's parameters)
     shared = np.all(pm == arrays["robot"][:, :n_model], axis=1)  # (1,) or (B,) by broadcasting

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .components import static_block
 from .layout import D_KIN, D_KIN_REF, N_DYN
 
 
@@ -20,8 +21,7 @@ def closed_loop_rhs(robot, patient, reference, controller, pc: np.ndarray, *, pr
     model = controller.model_packed()
     pm = pp[:robot.n_model_params] if model is None else np.atleast_2d(model)[0]
     pm = np.ascontiguousarray(pm, dtype=float)
-    pst = np.ascontiguousarray(np.atleast_1d(np.asarray(controller.static_packed(), dtype=float)))
-    pst = pst if pst.size else np.zeros(1)
+    pst = static_block(controller)
     kin = robot.kinematics_kernel if "kinematics" in controller.needs else None
     ph = np.ascontiguousarray(np.atleast_2d(patient.packed())[0], dtype=float)
     pref = np.ascontiguousarray(np.atleast_2d(reference.packed())[0], dtype=float)
