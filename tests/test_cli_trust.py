@@ -31,7 +31,8 @@ def test_diverged_run_reports_null_and_exits_3():
         assert t["error_end"] is None and t["stiffness_mean"] is None and t["w"] is None
         assert t["status"] in ("out_of_workspace", "after_fault")
         assert t["stopped"] == {"status": "out_of_workspace", "trial": 1, "time": pytest.approx(1e-3)}
-    assert d["runs"]["cao"]["status"] == {"robots": 1, "ok": 0, "diverged": 0, "out_of_workspace": 1, "held": 0}
+    assert d["runs"]["cao"]["status"] == {"robots": 1, "ok": 0, "diverged": 0, "out_of_workspace": 1, "held": 0,
+                                                  "protective_stop": 0}
     assert "OUT OF WORKSPACE in trial 1" in r.stderr
 
 

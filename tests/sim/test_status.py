@@ -79,7 +79,8 @@ def test_held_robot_has_no_result():
 def test_batch_counts_and_parquet_status_column(tmp_path):
     """Three robots, the middle one runs away: counts exclude it; the table's numbers for it are null."""
     res = cao(q0=[[3.0, 2.0], [1e308, 1e308], [2.5, 1.0]])
-    assert res.summary_counts() == {"robots": 3, "ok": 2, "diverged": 0, "out_of_workspace": 1, "held": 0}
+    assert res.summary_counts() == {"robots": 3, "ok": 2, "diverged": 0, "out_of_workspace": 1, "held": 0,
+                                                  "protective_stop": 0}
     assert res.robot_valid.tolist() == [True, False, True]
     path = tmp_path / "t.parquet"
     res.to_parquet(path, metadata={"note": "x"})
@@ -103,7 +104,7 @@ def test_batch_counts_and_parquet_status_column(tmp_path):
 
 def test_statuses_are_documented_and_ordered():
     assert STATUSES[0] == "ok"
-    assert set(STATUSES) == {"ok", "diverged", "out_of_workspace", "held", "after_fault"}
+    assert set(STATUSES) == {"ok", "diverged", "out_of_workspace", "held", "after_fault", "protective_stop"}
 
 
 @pytest.mark.parametrize("robot", [Arm2(), SEAArm2(), HipKneeRobot()])

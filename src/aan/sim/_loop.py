@@ -19,7 +19,8 @@ import numba as nb
 
 from aan.sim._stack import stack_array
 from aan.sim.layout import D_F1, D_F2, D_G1, D_G2, D_KIN, D_KIN_REF, N_DYN
-from aan.sim.safety import C_SENSOR_HOLD, hold_command, inside_workspace, limit_command, sensors_ok
+from aan.sim.safety import (C_SENSOR_HOLD, C_STOPPED, hold_command, inside_workspace, limit_command, sensors_ok,
+                            stop_command, stop_on_fault)
 from aan.sim.kernel import STATUS_DIVERGED, STATUS_OK, STATUS_OUT_OF_WORKSPACE, fill
 
 @nb.njit(cache=CACHE, inline="always")
@@ -45,12 +46,20 @@ def evaluate(t, trial, xs, pprev, pp, pm, shared, ph, pref, pc, pst, ps, u_last,
             kinematics(pm, r[0], r[1], dm, D_KIN_REF)
     patient_torque(ph, t, trial, xs, r, th)
     if do_ctrl:
-        if sensors_ok(ps, nu, xs, n_dof, th):
-            ctrl_law(pc, pst, t, trial, xs, nxp, r, th, pprev, dp if shared else dm, u, cs, pout, w)
-        else:
-            counters[C_SENSOR_HOLD] += 1
-            hold_command(ps, nu, u_last, u)
-        limit_command(ps, nu, u, u_last, budget, counters)
+        if counters[C_STOPPED] == 0:
+            if sensors_ok(ps, nu, xs, n_dof, th):
+                ctrl_law(pc, pst, t, trial, xs, nxp, r, th, pprev, dp if shared else dm, u, cs, pout, w)
+                limit_command(ps, nu, u, u_last, budget, counters)
+            else:
+                counters[C_SENSOR_HOLD] += 1
+                if stop_on_fault(ps, nu):
+                    counters[C_STOPPED] = 1
+                else:
+                    hold_command(ps, nu, u_last, u)
+                    limit_command(ps, nu, u, u_last, budget, counters)
+        if counters[C_STOPPED] > 0:
+            # latched protective stop (on_fault="stop"): the stop reaction, never the last command
+            stop_command(ps, nu, xs, n_dof, u)
     plant_deriv(pp, xs, u, th, dp, dx)
     if has_z and not zoh:
         ctrl_zdot(pc, pst, xs, nxp, u, dp if shared else dm, dx, w)

@@ -21,7 +21,7 @@ from ..provenance import provenance
 from .components import Controller, Patient, Reference, TrialSummary, check_compatible, static_block
 from .kernel import build_trial_kernel, kin_none, plant_signals_none, task_signal_names
 from .result import SimulationResult
-from .safety import COUNTER_NAMES, N_COUNTERS, SafetyConfig
+from .safety import C_STOPPED, COUNTER_NAMES, N_COUNTERS, SafetyConfig
 
 
 #: ``SimOptions(parallel="auto")`` compiles the parallel loop for a batch of at least this many robots ...
@@ -344,6 +344,9 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
         sumsq = np.zeros((B, ns))
         final = np.zeros((B, ns))
         counters = np.zeros((B, N_COUNTERS), dtype=np.int64)
+        if counters_all:
+            # a latched protective stop (SafetyConfig(on_fault="stop")) stays latched in every later trial
+            counters[:, C_STOPPED] = counters_all[-1][:, C_STOPPED]
         status = np.zeros(B, dtype=np.int64)
         n_samples = np.zeros(B, dtype=np.int64)
         x_end = np.zeros_like(xz)

@@ -8,7 +8,7 @@ import numpy as np
 
 from .components import TrialSummary
 from .kernel import STATUS_DIVERGED, STATUS_OK, STATUS_OUT_OF_WORKSPACE
-from .safety import C_COMMAND_HOLD, C_SENSOR_HOLD
+from .safety import C_COMMAND_HOLD, C_SENSOR_HOLD, C_STOPPED
 
 #: What a (trial, robot) of a run is, worst first. Only ``ok`` rows carry numbers.
 #:
@@ -18,9 +18,11 @@ from .safety import C_COMMAND_HOLD, C_SENSOR_HOLD
 #: * ``held``: the safety stage replaced the controller's command (a sensor reading out of range or
 #:   non-finite, or a non-finite command): the controller was not in charge;
 #: * ``after_fault``: the robot failed in an earlier trial; this trial's adaptation started from it;
+#: * ``protective_stop``: a latched protective stop (``SafetyConfig(on_fault="stop")``) took the command
+#:   from the controller in this trial (it stays latched: later trials are ``protective_stop`` too);
 #: * ``ok``: none of these.
-STATUSES = ("ok", "diverged", "out_of_workspace", "held", "after_fault")
-ST_OK, ST_DIVERGED, ST_OUT, ST_HELD, ST_AFTER = range(5)
+STATUSES = ("ok", "diverged", "out_of_workspace", "held", "after_fault", "protective_stop")
+ST_OK, ST_DIVERGED, ST_OUT, ST_HELD, ST_AFTER, ST_STOP = range(6)
 
 
 @dataclass
@@ -39,8 +41,9 @@ class SimulationResult:
         Per-trial mean / RMS / final value of every signal, (B, n_signals) each.
     records : list of dict
         Per-trial values the controller's adaptation chose (e.g. ``w``), each (B,).
-    counters : ndarray (trials, B, 4) of int
-        Safety-stage events: sensor holds, command holds, saturations, rate limits.
+    counters : ndarray (trials, B, 5) of int
+        Safety-stage events: sensor holds, command holds, saturations, rate limits, and 1 when a protective
+        stop has latched.
     kernel_status : ndarray (trials, B) of int
         What the compiled loop reported: 0 ok, 1 diverged, 2 out of workspace.
     samples : ndarray (trials, B) of int
@@ -78,12 +81,14 @@ class SimulationResult:
         held = (self.counters[:, :, C_SENSOR_HOLD] + self.counters[:, :, C_COMMAND_HOLD]) > 0
         st = np.full(ks.shape, ST_OK, dtype=np.int64)
         st[held] = ST_HELD
+        if self.counters.shape[2] > C_STOPPED:
+            st[self.counters[:, :, C_STOPPED] > 0] = ST_STOP
         st[ks == STATUS_OUT_OF_WORKSPACE] = ST_OUT
         st[ks == STATUS_DIVERGED] = ST_DIVERGED
         bad = st != ST_OK
         earlier = np.zeros_like(bad)
         earlier[1:] = np.logical_or.accumulate(bad, axis=0)[:-1]
-        st[earlier] = ST_AFTER
+        st[earlier & (st != ST_STOP)] = ST_AFTER
         return st
 
     @property

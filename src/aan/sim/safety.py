@@ -14,6 +14,15 @@ Order of operations, for each command evaluation:
 A hold is the last accepted command (``hold="last"``) or zero torque
 (``hold="zero"``); either way it is finite and within the limits, so no NaN or
 out-of-range value can reach the plant or a device.
+
+**Latched stop** (``on_fault="stop"``): a bad sensor reading or a non-finite command
+does not hold; it latches a *protective stop* for the rest of the run (the latch is
+carried into later trials; nothing in the loop clears it). From that evaluation on the
+controller is not called and the command is the stop reaction: zero torque
+(``stop_reaction="zero"``) or bounded damping τ = −B q̇ within the saturation
+(``"damping"``; zero if q̇ is not finite). It never holds the last command. The
+trial's status is ``protective_stop`` (not a result). The default, ``on_fault="hold"``,
+is the stage the papers' reproductions ran with (it never triggers in them).
 """
 
 from __future__ import annotations
@@ -31,8 +40,10 @@ C_SENSOR_HOLD = 0
 C_COMMAND_HOLD = 1
 C_SATURATED = 2
 C_RATE_LIMITED = 3
-N_COUNTERS = 4
-COUNTER_NAMES = ("sensor_holds", "command_holds", "saturations", "rate_limited")
+#: 1 once a protective stop latched (``on_fault="stop"``); carried from trial to trial by the engine
+C_STOPPED = 4
+N_COUNTERS = 5
+COUNTER_NAMES = ("sensor_holds", "command_holds", "saturations", "rate_limited", "protective_stop")
 
 
 @dataclass(frozen=True)
@@ -108,6 +119,13 @@ class SafetyConfig:
     workspace : "robot", "off" or WorkspaceLimits
         Where a trial is stopped and flagged ``out_of_workspace``: the robot's declared
         ``workspace_limits`` (default), none, or these bounds.
+    on_fault : {"hold", "stop"}
+        What a bad sensor reading or a non-finite command does: ``hold`` (``hold`` above; the papers'
+        stage) or a latched protective stop (see the module docstring).
+    stop_reaction : {"zero", "damping"}
+        The protective stop's command: zero torque, or τ = −B q̇ within ``torque_limit``.
+    damping : float or tuple of float
+        B per joint [N m s/rad] of the damping reaction.
     """
 
     torque_limit: tuple[float, ...] = field(default=(200.0, 200.0), metadata={"unit": "N m"})
@@ -117,6 +135,9 @@ class SafetyConfig:
     torque_sensor_limit: float = field(default=1e4, metadata={"unit": "N m"})
     hold: str = "last"
     workspace: object = "robot"
+    on_fault: str = "hold"
+    stop_reaction: str = "zero"
+    damping: object = field(default=(0.0,), metadata={"unit": "N m s/rad"})
 
     def __post_init__(self):
         lim = tuple(float(v) for v in np.atleast_1d(self.torque_limit))
@@ -132,6 +153,14 @@ class SafetyConfig:
         positive("velocity_limit", self.velocity_limit)
         positive("torque_sensor_limit", self.torque_sensor_limit)
         choice("hold", self.hold, ("last", "zero"))
+        choice("on_fault", self.on_fault, ("hold", "stop"))
+        choice("stop_reaction", self.stop_reaction, ("zero", "damping"))
+        damp = tuple(float(v) for v in np.atleast_1d(self.damping))
+        if not all(math.isfinite(v) and v >= 0 for v in damp):
+            raise ConfigError(f"damping must be finite and >= 0 per joint, got {damp}")
+        if self.stop_reaction == "damping" and not any(v > 0 for v in damp):
+            raise ConfigError("stop_reaction='damping' needs damping > 0 (N m s/rad) for at least one joint")
+        object.__setattr__(self, "damping", damp)
         if not isinstance(self.workspace, WorkspaceLimits):
             choice("workspace", self.workspace, ("robot", "off"))
 
@@ -149,17 +178,26 @@ class SafetyConfig:
         return ws.packed()
 
     def packed(self, nu: int) -> np.ndarray:
-        """[u_max (nu), rate, q_lim, qd_lim, tau_lim, hold_zero]."""
+        """[u_max (nu), rate, q_lim, qd_lim, tau_lim, hold_zero, stop_on_fault, B (nu)] (B = 0: a zero-torque stop)."""
         if len(self.torque_limit) == 1:
             lim = self.torque_limit * nu
         elif len(self.torque_limit) == nu:
             lim = self.torque_limit
         else:
             raise ConfigError(f"torque_limit must have 1 or {nu} entries, got {len(self.torque_limit)}")
+        if len(self.damping) == 1:
+            damp = self.damping * nu
+        elif len(self.damping) == nu:
+            damp = self.damping
+        else:
+            raise ConfigError(f"damping must have 1 or {nu} entries, got {len(self.damping)}")
+        if self.stop_reaction == "zero":
+            damp = (0.0,) * nu
         return np.array(
             list(lim)
             + [self.rate_limit, self.position_limit, self.velocity_limit, self.torque_sensor_limit,
-               1.0 if self.hold == "zero" else 0.0]
+               1.0 if self.hold == "zero" else 0.0, 1.0 if self.on_fault == "stop" else 0.0]
+            + list(damp)
         )
 
 
@@ -197,11 +235,37 @@ def hold_command(ps, nu, u_last, u):
 
 
 @nb.njit(cache=True, inline="always")
+def stop_on_fault(ps, nu):
+    """True when a fault latches a protective stop (``on_fault="stop"``) instead of a hold."""
+    return ps[nu + 5] > 0.5
+
+
+@nb.njit(cache=True, inline="always")
+def stop_command(ps, nu, x, n_dof, u):
+    """The protective stop's command: −B q̇ within ±u_max (B = 0: zero torque; zero if q̇ is not finite)."""
+    ok = True
+    for j in range(nu):
+        if not math.isfinite(x[n_dof + j]):
+            ok = False
+    for j in range(nu):
+        v = -ps[nu + 6 + j] * x[n_dof + j] if ok else 0.0
+        m = ps[j]
+        u[j] = m if v > m else (-m if v < -m else v)
+        if u[j] == 0.0:
+            u[j] = 0.0  # no -0.0
+
+
+@nb.njit(cache=True, inline="always")
 def limit_command(ps, nu, u, u_last, budget, counters):
-    """Non-finite guard, rate limit and saturation, in place on ``u``. ``budget`` in s."""
+    """Non-finite guard, rate limit and saturation, in place on ``u``. ``budget`` in s.
+
+    A non-finite command holds (``on_fault="hold"``) or latches the protective stop (``counters[C_STOPPED]``;
+    the caller then replaces ``u`` by :func:`stop_command`)."""
     for j in range(nu):
         if not math.isfinite(u[j]):
             counters[C_COMMAND_HOLD] += 1
+            if stop_on_fault(ps, nu):
+                counters[C_STOPPED] = 1
             hold_command(ps, nu, u_last, u)
             break
     rate = ps[nu]
@@ -259,9 +323,23 @@ class SafetyStage:
         u = np.array(u_raw, dtype=float, copy=True)
         if u.shape != (self.nu,):
             raise ValueError(f"u_raw must have shape ({self.nu},), got {u.shape}")
-        if not self.sensors_ok(x, tau_meas):
-            self.counters[C_SENSOR_HOLD] += 1
-            hold_command(self._ps, self.nu, self.u_last, u)
-        limit_command(self._ps, self.nu, u, self.u_last, dt, self.counters)
+        x = np.asarray(x, float)
+        if self.counters[C_STOPPED] == 0:
+            if self.sensors_ok(x, tau_meas):
+                limit_command(self._ps, self.nu, u, self.u_last, dt, self.counters)
+            else:
+                self.counters[C_SENSOR_HOLD] += 1
+                if stop_on_fault(self._ps, self.nu):
+                    self.counters[C_STOPPED] = 1
+                else:
+                    hold_command(self._ps, self.nu, self.u_last, u)
+                    limit_command(self._ps, self.nu, u, self.u_last, dt, self.counters)
+        if self.counters[C_STOPPED] > 0:
+            stop_command(self._ps, self.nu, x, self.n_dof, u)
         self.u_last[:] = u
         return u
+
+    @property
+    def stopped(self) -> bool:
+        """A protective stop has latched (``on_fault="stop"``); only a new stage clears it."""
+        return bool(self.counters[C_STOPPED])
