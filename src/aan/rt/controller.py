@@ -101,6 +101,17 @@ class RtController:
         self._z_prev = None
         self.trial = -1
         self.pc = None
+        self._compile()
+
+    def _compile(self) -> None:
+        """Compile (or load from the cache) the steps now, not in the first control period."""
+        import numba as nb
+
+        pc = np.zeros(1)
+        ty = lambda *a: tuple(nb.typeof(v) for v in a)  # noqa: E731
+        self.steps.control_law.compile(ty(self.xc, 0.0, 0.0, self.pm, self.pref, pc, self.pst, self.tau, self.pprev,
+                                          self.dm, self.r, self.u, self.cs, self.pout, self.w))
+        self.steps.observer_update.compile(ty(self.xc, pc, self.pst, self.u, self.dm, self.zd, self.w, 0.0))
 
     # -- between trials (plain Python) ---------------------------------------------------------------
     def params_for(self, i: int) -> np.ndarray:
