@@ -1,4 +1,4 @@
-"""Command line: ``aan list | show | run | reproduce | compare | bench``."""
+"""Command line: ``aan list | show | run | reproduce | compare | bench | rt``."""
 
 from __future__ import annotations
 
@@ -449,6 +449,11 @@ def bench(as_json: bool = typer.Option(False, "--json", help="print one JSON obj
     for k, v in res.items():
         t.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v))
     out.print(t)
+
+
+from .rt.cli import rt_app  # noqa: E402  (typer only; the runtime loads on use)
+
+app.add_typer(rt_app, name="rt")
 
 
 def main():  # pragma: no cover

@@ -156,7 +156,8 @@ T_OK = [0.0, 0.0]
 def test_stage_docstring_example_and_counts():
     stage = SafetyStage(SafetyConfig(torque_limit=(10.0, 10.0)), nu=2)
     np.testing.assert_array_equal(stage.filter([float("nan"), 0.0], X_OK, T_OK, dt=1e-3), [0.0, 0.0])
-    assert stage.counts == {"sensor_holds": 0, "command_holds": 1, "saturations": 0, "rate_limited": 0}
+    assert stage.counts == {"sensor_holds": 0, "command_holds": 1, "saturations": 0, "rate_limited": 0,
+                            "protective_stop": 0}
 
 
 @pytest.mark.parametrize("hold", ["last", "zero"])
@@ -186,7 +187,8 @@ def test_stage_saturates_per_joint():
     np.testing.assert_array_equal(stage.filter([500.0, -500.0], X_OK, T_OK, 1e-3), [10.0, -3.0])
     np.testing.assert_array_equal(stage.filter([-9.0, 2.5], X_OK, T_OK, 1e-3), [-9.0, 2.5])
     np.testing.assert_array_equal(stage.filter([1e300, -np.inf], X_OK, T_OK, 1e-3), [-9.0, 2.5])  # inf: hold
-    assert stage.counts == {"sensor_holds": 0, "command_holds": 1, "saturations": 1, "rate_limited": 0}
+    assert stage.counts == {"sensor_holds": 0, "command_holds": 1, "saturations": 1, "rate_limited": 0,
+                            "protective_stop": 0}
 
 
 def test_stage_rate_limit_ramps_at_rate(rng):
