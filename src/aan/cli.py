@@ -378,6 +378,8 @@ def compare(methods: str = typer.Option("cao,mAAN,han,xu,admittance,impedance,ze
                                                    "ability recovers at each new one); default one session"),
             schedule: str = typer.Option("positive", "--schedule", help="the patients' intention levels by trial, "
                                          "e.g. positive,positive,passive,active (the last holds)"),
+            patients: str = typer.Option("cohort", "--patients", help="cohort | muscle: muscle patients emitting "
+                                         "EMG (hipknee, gait; Xu then estimates tau_h from their EMG)"),
             out_dir: Path = typer.Option(..., "--out", help="output folder: results.parquet, report.md, figures, "
                                          "compare.json, manifest.json"),
             as_json: bool = typer.Option(False, "--json", help="print one JSON object on stdout")):
@@ -394,7 +396,8 @@ def compare(methods: str = typer.Option("cao,mAAN,han,xu,admittance,impedance,ze
         spec = CompareSpec(methods=tuple(m.strip() for m in methods.split(",") if m.strip()), robot=robot,
                            task=task, n_train=cohort, n_test=test_cohort, seed=seed, budget=budget, tuning=tuning,
                            trials=trials, dt=dt, objective=Objective.parse(objective), trials_per_session=sessions,
-                           schedule=tuple(x.strip() for x in schedule.split(",") if x.strip()))
+                           schedule=tuple(x.strip() for x in schedule.split(",") if x.strip()),
+                           patients=patients)
         check_out_dir(out_dir)
         comp = Comparison(spec)
     except ConfigError as exc:

@@ -3,7 +3,9 @@
 Protocol (declared before any run, recorded in the output):
 
 1. Two cohorts of the robot's limb population (:mod:`aan.patients.cohort`): training (stream 0) and test
-   (stream 1) of the same seed, so no patient seed is shared (``CompareResult.check_held_out``).
+   (stream 1) of the same seed, so no patient seed is shared (``CompareResult.check_held_out``). With
+   ``CompareSpec(patients="muscle")`` (hip–knee robot, gait) the patients are muscle patients emitting EMG
+   (:mod:`aan.patients.muscle_cohort`), and Xu's τ̂_h comes from each one's EMG (``Context.emg``).
 2. Each method with free parameters is tuned by the same procedure (``tuning``: a Sobol design or
    differential evolution) with the same ``budget`` of settings; every setting runs on every training
    patient, all of them in one batched simulation (:class:`~aan.compare.batch.ControllerBatch`). The
@@ -20,6 +22,7 @@ model, not how they serve people.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -47,6 +50,9 @@ METRICS = {
     "assistance": ("N m", False, "RMS robot torque ‖rms(u)‖ (the assistance given)"),
 }
 
+
+#: the patient models of a comparison (``CompareSpec.patients``)
+PATIENT_MODELS = ("cohort", "muscle")
 
 #: half-width of the passive rest-angle range about a tracking task's start posture [rad]
 REST_SPAN = 0.2
@@ -120,6 +126,9 @@ class CompareSpec:
     trials_per_session: int | None = None
     #: the patients' intention levels by trial (Han 2023's passive / positive / active; the last one holds)
     schedule: tuple = ("positive",)
+    #: the patient model: "cohort" (:class:`~aan.patients.cohort.CohortPatient`) or "muscle" (muscle patients
+    #: emitting EMG, :mod:`aan.patients.muscle_cohort`; hip–knee robot, gait task; Xu reads τ̂_h from their EMG)
+    patients: str = "cohort"
 
     def __post_init__(self):
         self.methods = tuple(self.methods)
@@ -140,6 +149,11 @@ class CompareSpec:
             raise ConfigError(f"--methods repeats a method: {', '.join(self.methods)}")
         for k, lo in (("n_train", 2), ("n_test", 6), ("budget", 1), ("trials", 1), ("seed", 0)):
             setattr(self, k, count(k, getattr(self, k), lo))
+        if self.patients not in PATIENT_MODELS:
+            raise ConfigError(f"--patients takes {' or '.join(PATIENT_MODELS)}, got {self.patients!r}")
+        if self.patients == "muscle" and (self.robot != "hipknee" or self.task != "gait"):
+            raise ConfigError(f"muscle patients walk the gait task on the hip–knee robot (--robot hipknee --task "
+                              f"gait), not {self.task!r} on {self.robot!r}")
         if self.tuning not in ("sobol", "de"):
             raise ConfigError(f"tuning must be 'sobol' or 'de', got {self.tuning!r}")
         if not (np.isfinite(self.dt) and 0 < self.dt <= 0.01):
@@ -228,12 +242,14 @@ class Comparison:
         # anatomical one there, and springs 2 rad off would dominate every method alike)
         over = {} if self.task.name == "setpoint" else {
             "q_rest": {"lo": tuple(self.task.q0 - REST_SPAN), "hi": tuple(self.task.q0 + REST_SPAN)}}
-        pop = (Population.upper_limb(**over) if LIMB[spec.robot] == "upper" else Population.lower_limb(**over))
+        pop = (Population.upper_limb(**over) if LIMB[spec.robot] == "upper"
+               else Population.lower_limb(muscles=spec.patients == "muscle", **over))
         self.population = pop
         self.train = Cohort.draw(pop, spec.n_train, seed=spec.seed, stream=0)
         self.test = Cohort.draw(pop, spec.n_test, seed=spec.seed, stream=1)
         self._patient_type = CohortPatient
         self._limb_cache: dict[int, tuple] = {}
+        self._subject_cache: dict[int, tuple] = {}
         self.ctx = Context(spec.robot, self.robot, self.task, spec.dt)
         self.options_tune = self._options(record=False)
         self.options_eval = self._options(record=True)
@@ -255,17 +271,36 @@ class Comparison:
         from ..sim import simulate
 
         k, n = len(settings), len(cohort)
-        ctrls = [method.build(v, self.ctx) for v in settings]
-        ctrl = ctrls[0] if k == 1 else ControllerBatch(ctrls, n)
         limb, rp = self._limbs(cohort)        # per patient, once per cohort: tiled over the settings
-        patient = self._patient_type(cohort.take(np.tile(np.arange(n), k)), trial_period=self.task.trial_period,
-                                     limb_gravity=np.tile(limb, (k, 1)), schedule=self.spec.schedule,
-                                     trials_per_session=self.spec.trials_per_session)
+        tile = np.tile(np.arange(n), k)
+        behaviour = dict(trial_period=self.task.trial_period, schedule=self.spec.schedule,
+                         trials_per_session=self.spec.trials_per_session)
+        if self.spec.patients == "muscle":
+            from ..patients.muscle_cohort import MuscleCohortPatient
+
+            subjects = self.subjects(cohort)
+            patient = MuscleCohortPatient(cohort.take(tile), [subjects[j] for j in tile], **behaviour)
+            # setting c drives robots c·n … (c+1)·n − 1: its estimator reads their EMG
+            ctrls = [method.build(v, dataclasses.replace(self.ctx, emg=patient.emg.robots(c * n, n)))
+                     for c, v in enumerate(settings)]
+        else:
+            patient = self._patient_type(cohort.take(tile), limb_gravity=np.tile(limb, (k, 1)), **behaviour)
+            ctrls = [method.build(v, self.ctx) for v in settings]
+        ctrl = ctrls[0] if k == 1 else ControllerBatch(ctrls, n)
         rp = np.tile(rp, (k, 1))
         safety = self.safety()
         return simulate(self.robot, patient, self.task.reference, ctrl, q0=self.task.q0, qd0=self.task.qd0,
                         options=self.options_eval if record else self.options_tune, safety=safety,
                         robot_params=rp)
+
+    def subjects(self, cohort):
+        """The muscle subjects of a cohort's patients (synthesis and EMG calibration), prepared once per cohort."""
+        from ..patients.muscle_cohort import prepare_subjects
+
+        key = id(cohort)
+        if key not in self._subject_cache:
+            self._subject_cache[key] = (cohort, prepare_subjects(cohort, self.task.reference, self.task.trial_period))
+        return self._subject_cache[key][1]
 
     def _limbs(self, cohort):
         """(limb gravity rows, robot parameter rows) of a cohort's patients on the robot, computed once."""

@@ -121,6 +121,9 @@ class Context:
     task: Task
     dt: float
     model: object = None
+    #: the EMG of this setting's robots when the patients have muscles
+    #: (:meth:`aan.patients.muscle_cohort.EMGOutput.robots`), else None
+    emg: object = None
 
     def __post_init__(self):
         if self.model is None:
@@ -207,10 +210,12 @@ def _han(v, ctx):
 
 
 def _xu(v, ctx):
+    """Xu's law with τ̂_h from the patients' EMG when they have muscles (``ctx.emg``), else from the GM observer."""
     from ..controllers import ObserverEstimate, XuController, XuGains
 
+    estimate = ctx.emg.estimate() if ctx.emg is not None else ObserverEstimate()
     return XuController(model=ctx.model, reference=ctx.task.reference, required_torque=_required_torque(ctx),
-                        estimate=ObserverEstimate(),
+                        estimate=estimate,
                         gains=XuGains(lam=(float(v["lam"]),) * 2, KD0=(float(v["KD0"]),) * 2,
                                       e_star=float(v["e_star"])))
 
@@ -265,12 +270,14 @@ METHODS: dict[str, Method] = {m.name: m for m in (
                        P("L0", 0.5, 3.0, unit="N m s/rad", doc="initial robust gain L (within Han's bounds)")]),
            {"lam": 10.0, "L0": 2.0}, "Han 2023 §IV", tasks=("reaching",),
            notes="needs a path (the reach's straight line): reaching only"),
-    Method("xu", "Xu 2023 (deformation + K_D modification), τ̂_h from the GM observer", _xu,
+    Method("xu", "Xu 2023 (deformation + K_D modification), τ̂_h from EMG (muscle patients) or the GM observer", _xu,
            ParamSpace([P("lam", 1.0, 20.0, log=True, unit="1/s", doc="Λ"),
                        P("KD0", 1.0, 40.0, log=True, unit="N m s/rad", doc="initial K_D"),
                        P("e_star", 0.02, 0.3, log=True, unit="rad", doc="maximum allowable error e*")]),
            {"lam": 5.0, "KD0": 20.0, "e_star": 0.1}, "Xu 2023 §4–5 where given; Λ, e* the project's choices",
-           tasks=("reaching", "gait"), notes="periodic tasks only (the deformation windows come from the cycle)"),
+           tasks=("reaching", "gait"), notes="periodic tasks only (the deformation windows come from the cycle); "
+                                               "τ̂_h from each patient's EMG on a muscle cohort (--patients muscle), "
+                                               "from the momentum observer otherwise"),
     Method("admittance", "admittance baseline (Li 2017 after Xu 2023 §5)", _admittance,
            ParamSpace([P("lam", 1.0, 20.0, log=True, unit="1/s", doc="Λ"),
                        P("KD", 1.0, 40.0, log=True, unit="N m s/rad", doc="K_D")]),

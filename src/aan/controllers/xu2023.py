@@ -270,56 +270,77 @@ def deformation_update(pc, pst, t, tau_meas, tau_hat, w, phi):
 
 
 @functools.lru_cache(maxsize=None)
-def make_law(estimate_kernel):
-    """The compiled Xu law for one τ̂_h estimator kernel (cached, so the trial kernel is reused)."""
+def make_law(estimate_kernel, row: bool = False):
+    """The compiled Xu law for one τ̂_h estimator kernel (cached, so the trial kernel is reused).
+
+    ``row=True``: a *row estimator* (one with ``row_width``), whose per-robot block follows the law's own
+    parameters in the robot's row pc (at :data:`N_PC`) and whose batch-wide block is in the static block at
+    pc[O_EST]; its kernel is ``est(pc, N_PC, pst, off, t, trial, x, oz, out)``. Used for patients that differ
+    per robot within one batch (a cohort's muscle patients: each robot's EMG-derived activations).
+    """
+    if row:
+        @nb.njit(cache=False, inline="always")
+        def xu_law_row(pc, pst, t, trial, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
+            th = stack_array(2)
+            estimate_kernel(pc, N_PC, pst, int(pc[O_EST]), t, trial, x, oz, th)
+            _xu_law_body(pc, pst, t, x, r, tau_meas, d, u, sig, w, th)
+
+        return xu_law_row
 
     @nb.njit(cache=False, inline="always")
     def xu_law(pc, pst, t, trial, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
-        phi = stack_array(6)
         th = stack_array(2)
-        track = stack_array(N_TRACK)
         estimate_kernel(pst, int(pc[O_EST]), t, trial, x, oz, th)
-        if pc[O_DEFORM] > 0.5:
-            deformation_update(pc, pst, t, tau_meas, th, w, phi)
-        else:
-            for k in range(6):
-                phi[k] = 0.0
-        qd1 = r[0] + phi[0]
-        qd2 = r[1] + phi[1]
-        slotine_li(pc[O_LAM], pc[O_LAM + 1], pc[O_KD], pc[O_KD + 1], d, x, qd1, qd2, r[2] + phi[2],
-                   r[3] + phi[3], r[4] + phi[4], r[5] + phi[5], track)
-        comp = pc[O_COMP]
-        u1 = track[TRACK_TAU] - comp * th[0]
-        u2 = track[TRACK_TAU + 1] - comp * th[1]
-        qt1 = track[TRACK_QT]
-        qt2 = track[TRACK_QT + 1]
-        e1 = track[TRACK_E]
-        e2 = track[TRACK_E + 1]
-        u[0] = u1
-        u[1] = u2
-        sig[0] = qd1
-        sig[1] = qd2
-        sig[2] = phi[0]
-        sig[3] = phi[1]
-        sig[4] = qt1
-        sig[5] = qt2
-        sig[6] = e1
-        sig[7] = e2
-        sig[8] = th[0]
-        sig[9] = th[1]
-        sig[10] = abs(tau_meas[0])
-        sig[11] = abs(tau_meas[1])
-        sig[12] = abs(phi[0])
-        sig[13] = abs(phi[1])
-        sig[14] = abs(tau_meas[0] * phi[0])
-        sig[15] = abs(tau_meas[1] * phi[1])
-        sig[16] = w[W_MU]
-        sig[17] = w[W_MU + 1]
-        sig[18] = u1 * u1 + u2 * u2
-        sig[19] = abs(qt1)
-        sig[20] = abs(qt2)
+        _xu_law_body(pc, pst, t, x, r, tau_meas, d, u, sig, w, th)
 
     return xu_law
+
+
+@nb.njit(cache=True, inline="always")
+def _xu_law_body(pc, pst, t, x, r, tau_meas, d, u, sig, w, th):
+    """The law once τ̂_h (``th``) is known, eq. (17) with the deformation (§3) and the law's signals; shared
+    by both estimator paths of :func:`make_law` (inlined: the same arithmetic as one function)."""
+    phi = stack_array(6)
+    track = stack_array(N_TRACK)
+    if pc[O_DEFORM] > 0.5:
+        deformation_update(pc, pst, t, tau_meas, th, w, phi)
+    else:
+        for k in range(6):
+            phi[k] = 0.0
+    qd1 = r[0] + phi[0]
+    qd2 = r[1] + phi[1]
+    slotine_li(pc[O_LAM], pc[O_LAM + 1], pc[O_KD], pc[O_KD + 1], d, x, qd1, qd2, r[2] + phi[2],
+               r[3] + phi[3], r[4] + phi[4], r[5] + phi[5], track)
+    comp = pc[O_COMP]
+    u1 = track[TRACK_TAU] - comp * th[0]
+    u2 = track[TRACK_TAU + 1] - comp * th[1]
+    qt1 = track[TRACK_QT]
+    qt2 = track[TRACK_QT + 1]
+    e1 = track[TRACK_E]
+    e2 = track[TRACK_E + 1]
+    u[0] = u1
+    u[1] = u2
+    sig[0] = qd1
+    sig[1] = qd2
+    sig[2] = phi[0]
+    sig[3] = phi[1]
+    sig[4] = qt1
+    sig[5] = qt2
+    sig[6] = e1
+    sig[7] = e2
+    sig[8] = th[0]
+    sig[9] = th[1]
+    sig[10] = abs(tau_meas[0])
+    sig[11] = abs(tau_meas[1])
+    sig[12] = abs(phi[0])
+    sig[13] = abs(phi[1])
+    sig[14] = abs(tau_meas[0] * phi[0])
+    sig[15] = abs(tau_meas[1] * phi[1])
+    sig[16] = w[W_MU]
+    sig[17] = w[W_MU + 1]
+    sig[18] = u1 * u1 + u2 * u2
+    sig[19] = abs(qt1)
+    sig[20] = abs(qt2)
 
 
 # ---------------------------------------------------------------------------
@@ -407,6 +428,8 @@ class _XuAdapter(Adapter):
         self.clamps = np.zeros(batch)
         self.req = ctrl.mean_required()
         self.base = ctrl.base_params()
+        # a row estimator's per-robot block (e.g. each robot's EMG-derived activations) for each trial
+        self.est = ctrl.estimate.adapter(batch) if ctrl.row_estimate else None
 
     def participation(self, summary) -> np.ndarray:
         """u_i = mean|τ_h| / mean|τ_req| per joint, (B, 2)."""
@@ -428,9 +451,14 @@ class _XuAdapter(Adapter):
             self.omega = omega
         pc = np.tile(self.base, (self.batch, 1))
         pc[:, O_KD:O_KD + 2] = self.KD
-        return pc, {"KD1": self.KD[:, 0].copy(), "KD2": self.KD[:, 1].copy(), "omega1": self.omega[:, 0].copy(),
-                    "omega2": self.omega[:, 1].copy(), "u1_prev": u_cur[:, 0].copy(), "u2_prev": u_cur[:, 1].copy(),
-                    "clamps": self.clamps.copy()}
+        rec = {"KD1": self.KD[:, 0].copy(), "KD2": self.KD[:, 1].copy(), "omega1": self.omega[:, 0].copy(),
+               "omega2": self.omega[:, 1].copy(), "u1_prev": u_cur[:, 0].copy(), "u2_prev": u_cur[:, 1].copy(),
+               "clamps": self.clamps.copy()}
+        if self.est is not None:
+            rows, est_rec = self.est.before_trial(i, history)
+            pc = np.concatenate([pc, np.asarray(rows, float)], axis=1)
+            rec.update(est_rec)
+        return pc, rec
 
 
 class XuController(Controller):
@@ -445,7 +473,7 @@ class XuController(Controller):
         The task trajectory q_d* (the deformation windows come from it).
     required_torque : callable(t) -> (n, 2)
         τ_req, the torque the subject needs to do the task alone [N m] (for μ and u_i).
-    estimate : NoEstimate | TabulatedEstimate | ObserverEstimate | MuscleEstimate
+    estimate : NoEstimate | TabulatedEstimate | ObserverEstimate | MuscleEstimate | a row estimator
         Source of τ̂_h in eq. (17): the EMG-driven estimate in the paper
         (:class:`aan.patients.MuscleEstimate`); the momentum observer for a patient without EMG.
     gains : XuGains
@@ -473,9 +501,15 @@ class XuController(Controller):
         return f"XuController(gains={self.gains!r}, estimate={type(self.estimate).__name__})"
 
     @property
+    def row_estimate(self) -> bool:
+        """True for a row estimator (per-robot block in the row, built per trial by its own adapter)."""
+        return bool(getattr(self.estimate, "row_width", 0))
+
+    @property
     def kernels(self):
         zdot = getattr(self.estimate, "zdot", None) if self.nz else None
-        return make_law(self.estimate.kernel), (zdot if zdot is not None else zdot_none)
+        law = make_law(self.estimate.kernel, row=True) if self.row_estimate else make_law(self.estimate.kernel)
+        return law, (zdot if zdot is not None else zdot_none)
 
     def initial_z(self, x_plant, z_prev, model_d):
         if not self.nz:

@@ -14,4 +14,7 @@ __getattr__, __dir__, __all__ = lazy(__name__, {
     "PopulationParam": "cohort",
     "Cohort": "cohort",
     "CohortPatient": "cohort",
+    "MuscleCohortPatient": "muscle_cohort",
+    "EMGEstimate": "muscle_cohort",
+    "prepare_subjects": "muscle_cohort",
 })

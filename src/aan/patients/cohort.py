@@ -374,6 +374,8 @@ class Population:
     mas_v_c: tuple
     mas_source: str = ("assumption: MAS is ordinal (Bohannon & Smith 1987); no source gives k_s or v_c per "
                        "grade. Monotone choice: higher grade, earlier catch and more resistance")
+    #: extra derived quantities the table lists (name, unit, how, source), e.g. a muscle patient's muscles
+    derived: tuple = ()
 
     def __post_init__(self):
         choice("limb", self.limb, ("upper", "lower"))
@@ -431,9 +433,13 @@ class Population:
         return pop.replace(**overrides) if overrides else pop
 
     @classmethod
-    def lower_limb(cls, **overrides) -> "Population":
+    def lower_limb(cls, muscles: bool = False, **overrides) -> "Population":
         """Stroke survivors' paretic leg, hip and knee flexion (for HipKneeRobot). Angles in the library's
-        lower-limb convention (hip flexion; knee flexion positive). ``overrides`` as in :meth:`upper_limb`."""
+        lower-limb convention (hip flexion; knee flexion positive). ``overrides`` as in :meth:`upper_limb`.
+
+        ``muscles=True``: muscle patients (:mod:`aan.patients.muscle_cohort`), the same parameters (drawn first,
+        so a patient's values are those of the plain population's patient of the same seed) plus the muscle
+        and EMG ones (:data:`aan.patients.muscle_cohort.MUSCLE_PARAMS`)."""
         J = "joint"
         params = _common_head() + (
             _P("tau_max", "N m", "loguniform", J, lo=(20.0, 15.0), hi=(90.0, 80.0),
@@ -454,9 +460,14 @@ class Population:
                source="assumption", doc="passive joint damping"),
             _mas_param(),
         ) + _tremor(0.1, " (leg)", 0.2, 2.0) + _common_tail(("hip", "knee"))
-        pop = cls("lower_limb", "lower", ("hip", "knee"), params,
+        name, derived = "lower_limb", ()
+        if muscles:
+            from .muscle_cohort import MUSCLE_DERIVED, MUSCLE_PARAMS
+
+            params, name, derived = params + MUSCLE_PARAMS, "lower_limb_muscles", MUSCLE_DERIVED
+        pop = cls(name, "lower", ("hip", "knee"), params,
                   mas_k_s=((0.0, 0.4, 1.0, 2.0, 4.0), (0.0, 0.3, 0.8, 1.5, 3.0)),
-                  mas_v_c=(0.0, 1.5, 1.2, 0.9, 0.6))
+                  mas_v_c=(0.0, 1.5, 1.2, 0.9, 0.6), derived=derived)
         return pop.replace(**overrides) if overrides else pop
 
     # -- access -------------------------------------------------------------------------------------------
@@ -517,7 +528,7 @@ class Population:
                 "| name | unit | per | distribution and range | source |", "|---|---|---|---|---|"]
         for p in self.params:
             rows.append(f"| `{p.name}` | {p.unit} | {p.per} | {p.describe(self.joints)} | {p.source} |")
-        derived = (DERIVED_UPPER if self.limb == "upper" else DERIVED_LOWER) + DERIVED_COMMON
+        derived = (DERIVED_UPPER if self.limb == "upper" else DERIVED_LOWER) + DERIVED_COMMON + tuple(self.derived)
         for name, unit, how, src in derived:
             rows.append(f"| `{name}` (derived) | {unit} | — | {how} | {src} |")
         rows += ["", "Spasticity map (modified Ashworth grade → stretch resistance above the catch velocity):", "",
@@ -531,7 +542,7 @@ class Population:
         return "\n".join(rows)
 
     def to_json(self) -> dict:
-        derived = (DERIVED_UPPER if self.limb == "upper" else DERIVED_LOWER) + DERIVED_COMMON
+        derived = (DERIVED_UPPER if self.limb == "upper" else DERIVED_LOWER) + DERIVED_COMMON + tuple(self.derived)
         return {"name": self.name, "limb": self.limb, "joints": list(self.joints),
                 "params": [p.to_json() for p in self.params],
                 "derived": [{"name": n, "unit": u, "how": h, "source": s} for n, u, h, s in derived],
@@ -927,6 +938,31 @@ class CohortPatient(Patient):
         return _CohortAdapter(self, batch)
 
 
+def behaviour_step(pt: "CohortPatient", v: dict, i: int, prev, effort, ability, state, capacity):
+    """The patients' state for trial ``i`` > 0 from trial i − 1's summary ``prev``: slacking, fatigue and recovery
+    (module docstring), elementwise over the rows of ``v`` (the cohort's values, or a subset of its rows) and of
+    ``prev``. Returns (effort (n,), ability (n,), fatigue state (n, 2, 3), capacity (n, 2))."""
+    n = effort.shape[0]
+    if pt.slacking:
+        rho = np.linalg.norm(prev.get("rms", "task_e1", "task_e2"), axis=1)
+        effort = np.clip(v["slack_f"] * effort + v["slack_g"] * rho, 0.0, 1.0)
+    if pt.fatigue:
+        peak = ability[:, None] * v["tau_max"]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            TL = np.where(peak > 0, prev.get("rms", "tau_active1", "tau_active2") / peak, 0.0)
+        TL = np.clip(np.nan_to_num(TL, nan=1.0, posinf=1.0), 0.0, 1.0)
+        F, R = v["fatigue_F"], v["fatigue_R"]
+        state = fz.step(state, TL, F, R, pt.trial_period, dt=pt.fatigue_dt)
+        if pt.rest_between_trials > 0:
+            state = fz.rest(np.maximum(state, 0.0), F, R, pt.rest_between_trials)
+    if pt.recovery and pt.session_start(i):
+        state = fz.rested((n, 2))
+        ability = ability + v["recovery_rate"] * (1.0 - ability)
+    if pt.fatigue:
+        capacity = np.clip(fz.residual_capacity(state), 0.0, 1.0)
+    return effort, ability, state, capacity
+
+
 class _CohortAdapter(PatientAdapter):
     """Slacking, fatigue and recovery across trials (module docstring), vectorised over the batch."""
 
@@ -941,26 +977,9 @@ class _CohortAdapter(PatientAdapter):
 
     def before_trial(self, i, history):
         pt: CohortPatient = self.patient
-        v = pt.cohort.values
         if i > 0:
-            prev = history[-1]
-            if pt.slacking:
-                rho = np.linalg.norm(prev.get("rms", "task_e1", "task_e2"), axis=1)
-                self.effort = np.clip(v["slack_f"] * self.effort + v["slack_g"] * rho, 0.0, 1.0)
-            if pt.fatigue:
-                peak = self.ability[:, None] * v["tau_max"]
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    TL = np.where(peak > 0, prev.get("rms", "tau_active1", "tau_active2") / peak, 0.0)
-                TL = np.clip(np.nan_to_num(TL, nan=1.0, posinf=1.0), 0.0, 1.0)
-                F, R = v["fatigue_F"], v["fatigue_R"]
-                self.state = fz.step(self.state, TL, F, R, pt.trial_period, dt=pt.fatigue_dt)
-                if pt.rest_between_trials > 0:
-                    self.state = fz.rest(np.maximum(self.state, 0.0), F, R, pt.rest_between_trials)
-            if pt.recovery and pt.session_start(i):
-                self.state = fz.rested((self.batch, 2))
-                self.ability = self.ability + v["recovery_rate"] * (1.0 - self.ability)
-            if pt.fatigue:
-                self.capacity = np.clip(fz.residual_capacity(self.state), 0.0, 1.0)
+            self.effort, self.ability, self.state, self.capacity = behaviour_step(
+                pt, pt.cohort.values, i, history[-1], self.effort, self.ability, self.state, self.capacity)
         m = pt.intention(i)
         rows = self.base.copy()
         rows[:, O_EFFORT] = self.effort
