@@ -31,6 +31,8 @@ def _duration_sets(scenario_id: str, duration: float | None, sets: dict | None) 
         sets.setdefault("trials", 1)
     elif "operations" in names:
         sets.setdefault("operations", 1)
+    if "cycles" in names:  # Xu: one gait cycle of `period` per task
+        sets.setdefault("cycles", 1)
     if duration is not None:
         key = next((k for k in _PERIOD_KEYS if k in names), None)
         if key is None:
