@@ -236,7 +236,11 @@ def test_config_packing():
     np.testing.assert_array_equal(SafetyConfig(torque_limit=5.0).packed(3)[:3], [5.0, 5.0, 5.0])
     p = SafetyConfig(torque_limit=(1.0, 2.0), rate_limit=3.0, position_limit=4.0, velocity_limit=5.0,
                      torque_sensor_limit=6.0, hold="zero").packed(2)
-    np.testing.assert_array_equal(p, [1, 2, 3, 4, 5, 6, 1])
+    np.testing.assert_array_equal(p, [1, 2, 3, 4, 5, 6, 1, 0, 0, 0])  # ..., hold_zero, stop_on_fault, B (2)
+    p = SafetyConfig(torque_limit=(1.0, 2.0), on_fault="stop", stop_reaction="damping", damping=(7.0, 8.0)).packed(2)
+    np.testing.assert_array_equal(p[-3:], [1, 7, 8])
+    p = SafetyConfig(on_fault="stop", damping=(7.0, 8.0)).packed(2)  # a zero reaction packs B = 0
+    np.testing.assert_array_equal(p[-3:], [1, 0, 0])
     with pytest.raises(ConfigError, match="torque_limit"):
         SafetyConfig(torque_limit=(1.0, 2.0, 3.0)).packed(2)
 

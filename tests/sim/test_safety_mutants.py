@@ -77,7 +77,7 @@ def test_rate_limit_counts_a_command_falling_too_fast():
 
 def test_safety_config_defaults_packed():
     p = SafetyConfig().packed(2)
-    assert p.tolist() == [200.0, 200.0, math.inf, 100.0, 1000.0, 1e4, 0.0]
+    assert p.tolist() == [200.0, 200.0, math.inf, 100.0, 1000.0, 1e4, 0.0, 0.0, 0.0, 0.0]
 
 
 def test_rate_limit_below_one_is_valid():
@@ -102,7 +102,7 @@ def test_the_limit_objects_are_frozen():
 def test_there_is_one_counter_per_counter_name():
     from aan.sim.safety import COUNTER_NAMES, N_COUNTERS
 
-    assert N_COUNTERS == len(COUNTER_NAMES) == 4
+    assert N_COUNTERS == len(COUNTER_NAMES) == 5
 
 
 @pytest.mark.parametrize("nu", [1, 3])
