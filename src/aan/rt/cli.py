@@ -127,8 +127,7 @@ def run_cmd(scenario: str = typer.Argument(..., help="scenario whose controller 
         if info.robot != type(run.robot).__name__:
             raise ConfigError(f"the device at {device} is a {info.robot}; {scenario}'s controller is for a "
                               f"{type(run.robot).__name__}")
-        faults = [ProcessFault(f.kind, f.start, f.params.get("duration", 0.0) if f.kind == "stall-controller"
-                               else (0.0 if f.end == float("inf") else f.end - f.start)) for f in plan.process]
+        faults = [ProcessFault.from_spec(f) for f in plan.process]
         runner = Runner(dev, ctl, sup, RunnerOptions(period=p, mode=mode), trials=n_trials, q0=q0, qd0=qd0,
                         reset=run.options.reset, faults=faults,
                         progress=None if as_json else (lambda i, n: err.print(f"  trial {i}/{n} done")))

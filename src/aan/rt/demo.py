@@ -109,8 +109,7 @@ def realtime(scenario_id: str, sets: dict, *, faults=(), period: float | None = 
             "damping": list(lim.damping) if lim.stop_reaction == "damping" else 0.0,
             "sensor_faults": [f.text for f in (faults if not isinstance(faults, str) else [faults])
                               if _group(f) == "sensor"], "priority": priority}
-    proc_faults = [ProcessFault(f.kind, f.start, f.params.get("duration", 0.0) if f.kind == "stall-controller"
-                                else (0.0 if f.end == float("inf") else f.end - f.start)) for f in plan.process]
+    proc_faults = [ProcessFault.from_spec(f) for f in plan.process]
     with DeviceProcess(spec) as dp:
         proxy = None
         url = dp.url
@@ -122,7 +121,8 @@ def realtime(scenario_id: str, sets: dict, *, faults=(), period: float | None = 
         dev = UdpDevice(url, timeout=5.0)
         try:
             runner = Runner(dev, ctl, sup, RunnerOptions(period=p, mode="realtime", priority=priority), trials=1,
-                            q0=q0, qd0=qd0, reset=True, faults=proc_faults, on_kill=dp.kill)
+                            q0=q0, qd0=qd0, reset=True, faults=proc_faults, on_kill=dp.kill,
+                            on_start=None if proxy is None else proxy.rebase)
             rr = runner.run()
         finally:
             try:

@@ -196,25 +196,29 @@ class SimulatedDevice(Device):
 
 
 def serve(device: SimulatedDevice, link, *, mode: str = "lockstep", stop=None, idle_timeout: float = 30.0,
-          log=None) -> dict:
+          clock=time.monotonic, sleep=time.sleep) -> dict:
     """Run ``device`` behind ``link`` (an ``aan.rt.udp.DeviceLink``) until SHUTDOWN, ``stop()`` or
     ``idle_timeout`` [s] without any packet.
 
     ``mode="lockstep"``: the device advances one period per COMMAND that acknowledges its newest sample (a
     repeated command gets the same sample again, so a lost packet costs a retry, never a step).
-    ``mode="realtime"``: it advances every period on its own clock (absolute deadlines) with the newest
-    command, and goes to its safe reaction when none arrived within ``heartbeat_timeout``. Returns counters.
+
+    ``mode="realtime"``: it advances every period on its own clock (absolute deadlines, ``clock``/``sleep``
+    injectable for tests) with the newest command. **Heartbeat watchdog**: a command counts only if it was
+    computed from a sample at most ``heartbeat_timeout`` old (``(seq − ack_seq) · period``: a delayed link
+    cannot keep the device running on stale commands); when no such command arrived for longer than
+    ``heartbeat_timeout``, the device applies its safe reaction (zero torque or −B q̇) at the next period and
+    reports ``FLAG_SAFE`` until the next RESET. Returns counters.
     """
     from . import protocol as P
 
     choice("mode", mode, ("lockstep", "realtime"))
-    stats = {"commands": 0, "resets": 0, "periods": 0, "watchdog_trips": 0}
+    stats = {"commands": 0, "stale_commands": 0, "resets": 0, "periods": 0, "watchdog_trips": 0}
     u_cmd = None
-    last_cmd = time.monotonic()
-    last_packet = time.monotonic()
+    last_cmd = last_packet = next_t = clock()
     running = False
-    next_t = time.monotonic()
     period = device.period
+    max_lag = device.heartbeat_timeout / period
 
     def send():
         s = device.read()
@@ -226,7 +230,7 @@ def serve(device: SimulatedDevice, link, *, mode: str = "lockstep", stop=None, i
         if stop is not None and stop():
             break
         packets = link.poll(0.05 if mode == "lockstep" or not running else 0.0)
-        now = time.monotonic()
+        now = clock()
         if packets:
             last_packet = now
         for pk in packets:
@@ -236,8 +240,8 @@ def serve(device: SimulatedDevice, link, *, mode: str = "lockstep", stop=None, i
             elif kind == "reset":
                 device.reset(pk.trial, pk.x0)
                 stats["resets"] += 1
-                u_cmd, running, last_cmd = None, True, time.monotonic()
-                next_t = time.monotonic() + period
+                u_cmd, running, last_cmd = None, True, clock()
+                next_t = last_cmd + period
                 send()
             elif kind == "pause":
                 device.pause()
@@ -246,22 +250,25 @@ def serve(device: SimulatedDevice, link, *, mode: str = "lockstep", stop=None, i
                 return stats
             elif kind == "command" and running:
                 stats["commands"] += 1
-                last_cmd = now
                 u = np.asarray(pk.u, float)
                 if mode == "lockstep":
+                    last_cmd = now
                     if pk.ack_seq == device.seq:
                         device.advance(u)
                         stats["periods"] += 1
                         send()
-                    elif getattr(device, "_last_sent", None) is not None:
+                    elif device._last_sent is not None:
                         link.send_sample(device._last_sent)  # a repeat: the same sample again
+                elif device.seq - pk.ack_seq > max_lag:
+                    stats["stale_commands"] += 1  # computed from a sample older than the heartbeat timeout
                 else:
+                    last_cmd = now
                     u_cmd = u
         if mode == "realtime" and running:
-            now = time.monotonic()
+            now = clock()
             if now >= next_t:
                 if now - last_cmd > device.heartbeat_timeout and not device.safe:
-                    device.go_safe(f"no command for {1e3 * (now - last_cmd):.1f} ms (heartbeat timeout "
+                    device.go_safe(f"no valid command for {1e3 * (now - last_cmd):.1f} ms (heartbeat timeout "
                                    f"{1e3 * device.heartbeat_timeout:.0f} ms)")
                     stats["watchdog_trips"] += 1
                 device.advance(u_cmd)
@@ -273,7 +280,7 @@ def serve(device: SimulatedDevice, link, *, mode: str = "lockstep", stop=None, i
             else:
                 rem = next_t - now
                 if rem > 3e-4:
-                    time.sleep(rem - 2e-4)
-        elif time.monotonic() - last_packet > idle_timeout:
+                    sleep(rem - 2e-4)
+        elif clock() - last_packet > idle_timeout:
             return stats
     return stats

@@ -247,6 +247,10 @@ class FaultyProxy:
             self._thread.start()
         return self
 
+    def rebase(self, t0: float) -> None:
+        """Count the fault windows from ``t0`` (``time.monotonic()``) from now on, e.g. the start of a run."""
+        self._t0 = float(t0)
+
     def stop(self) -> None:
         """Stop the thread and close the sockets (idempotent)."""
         if self._closed:

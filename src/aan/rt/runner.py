@@ -28,6 +28,7 @@ import ctypes
 import gc
 import math
 import os
+import sys
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -38,6 +39,10 @@ from .._validate import ConfigError, choice, positive
 from .types import State
 
 _WARNED: set[str] = set()
+
+#: the interpreter's thread switch interval during a real-time trial [s] (default 5 ms: a thread in the same
+#: process, e.g. the fault proxy, could wait that long for the GIL)
+SWITCH_INTERVAL = 2e-4
 
 
 def _warn_once(key: str, msg: str) -> None:
@@ -124,15 +129,23 @@ class RunnerOptions:
 @dataclass(frozen=True)
 class ProcessFault:
     """A fault the runner injects in itself: ``kind`` in {"kill-device", "stall-controller", "heartbeat-loss"},
-    at run time ``at`` [s], lasting ``duration`` [s] (stall, heartbeat loss)."""
+    at run time ``at`` [s] (from the start of the run); ``duration`` [s]: how long the controller stalls (one
+    sleep in one cycle), or how long no command is sent (heartbeat loss; inf: to the end)."""
 
     kind: str
     at: float
-    duration: float = 0.0
+    duration: float = math.inf
+
+    @classmethod
+    def from_spec(cls, f) -> "ProcessFault":
+        """From a parsed ``aan.rt.faults.FaultSpec`` of the process group."""
+        if f.kind == "stall-controller":
+            return cls(f.kind, f.start, f.params["duration"])
+        return cls(f.kind, f.start, f.end - f.start)
 
 
 _COLS_FIXED = ("cycle", "trial", "m", "t_host", "t_dev", "seq", "sample_age_us", "state", "wake_late_us",
-               "compute_us", "overrun", "law_called")
+               "compute_us", "overrun", "law_called", "flags", "written")
 _STATE_CODE = {s: i for i, s in enumerate(State)}
 
 
@@ -147,7 +160,7 @@ class CycleLog:
         self.nxp, self.n_dof, self.nu = nxp, n_dof, nu
         self._o = len(_COLS_FIXED)
 
-    def add(self, cycle, trial, m, t_host, sample, state, late, compute, overrun, law_called, u_raw, u):
+    def add(self, cycle, trial, m, t_host, sample, state, late, compute, overrun, law_called, u_raw, u, written):
         if self.n >= self.data.shape[0]:
             self.data = np.concatenate([self.data, np.full_like(self.data, np.nan)])
         row = self.data[self.n]
@@ -157,7 +170,9 @@ class CycleLog:
             o = self._o
             row[o:o + self.nxp] = sample.x
             row[o + self.nxp:o + self.nxp + self.n_dof] = sample.tau_meas
+            row[12] = sample.flags
         row[7], row[8], row[9], row[10], row[11] = _STATE_CODE[state], late, compute, overrun, law_called
+        row[13] = written
         o = self._o + self.nxp + self.n_dof
         row[o:o + self.nu] = u_raw
         row[o + self.nu:o + 2 * self.nu] = u
@@ -172,7 +187,7 @@ class CycleLog:
         cols = {}
         for j, name in enumerate(self.names):
             v = self.data[: self.n, j]
-            if name in ("cycle", "trial", "m", "seq", "overrun", "law_called"):
+            if name in ("cycle", "trial", "m", "seq", "overrun", "law_called", "flags", "written"):
                 cols[name] = pa.array(np.where(np.isfinite(v), v, -1).astype(np.int64))
             elif name == "state":
                 cols[name] = pa.array([list(State)[int(c)].value for c in v])
@@ -241,10 +256,12 @@ class Runner:
     on_kill : callable or None
         Called for a ``kill-device`` fault (the CLI kills the device process).
     progress : callable(trial, n_trials) or None
+    on_start : callable(t_start) or None
+        Called once with the run's time origin (``time.monotonic()``), from which the faults' times count.
     """
 
     def __init__(self, device, controller, supervisor, options: RunnerOptions, *, trials: int, q0, qd0,
-                 reset: bool = True, faults=(), on_kill=None, progress=None):
+                 reset: bool = True, faults=(), on_kill=None, progress=None, on_start=None):
         self.device, self.ctl, self.sup, self.opt = device, controller, supervisor, options
         info = device.info()
         robot = controller.robot
@@ -270,10 +287,13 @@ class Runner:
         self.faults = tuple(faults)
         self.on_kill = on_kill
         self.progress = progress
+        self.on_start = on_start
 
     def _fault_active(self, kind: str, t_run: float) -> ProcessFault | None:
+        """The fault of ``kind`` due at run time t_run: kill and stall from their time on (the caller fires them
+        once), heartbeat loss within [at, at + duration)."""
         for f in self.faults:
-            if f.kind == kind and f.at <= t_run < f.at + max(f.duration, 0.0) + (0 if f.duration else 1e-300):
+            if f.kind == kind and t_run >= f.at and (kind != "heartbeat-loss" or t_run < f.at + f.duration):
                 return f
         return None
 
@@ -294,8 +314,11 @@ class Runner:
         u_nan = np.full(ctl.nu, np.nan)
         period = opt.period
         t_start = time.monotonic()
+        if self.on_start is not None:
+            self.on_start(t_start)
         sup.arm(time.monotonic())
         gc_was = gc.isenabled()
+        switch_was = sys.getswitchinterval()
         cycle = 0
         try:
             for i in range(self.trials):
@@ -316,6 +339,7 @@ class Runner:
                     sup.start(time.monotonic())
                 if realtime:
                     gc.disable()
+                    sys.setswitchinterval(SWITCH_INTERVAL)
                 sample = first
                 u_last = np.zeros(ctl.nu)
                 u_raw = u_nan.copy()
@@ -332,7 +356,7 @@ class Runner:
                         if rem > opt.spin:
                             time.sleep(rem - opt.spin)
                         while time.monotonic() < deadline:
-                            pass
+                            time.sleep(0)  # spin, but let other threads (a proxy, a logger) have the GIL
                         wake = time.monotonic()
                         lateness = wake - deadline
                     else:
@@ -379,7 +403,9 @@ class Runner:
                     u = np.asarray(sup.command(now, u_raw if law else None, sample), float)
                     last = m >= M
                     running = sup.state == State.RUNNING
-                    if not (law and last and not realtime) and self._fault_active("heartbeat-loss", t_run) is None:
+                    written = (not (law and last and not realtime)
+                               and self._fault_active("heartbeat-loss", t_run) is None)
+                    if written:
                         dev.write(u, safe=not running)
                     if law:
                         ctl.commit(u, m, advance=not last)
@@ -391,7 +417,7 @@ class Runner:
                         overruns += 1
                     sup.end_cycle(done, bool(overrun))
                     log.add(cycle, i, m if law else np.nan, wake - t_start, sample, sup.state, 1e6 * lateness,
-                            1e6 * (done - wake), overrun, law, u_raw, u)
+                            1e6 * (done - wake), overrun, law, u_raw, u, written)
                     late[n_t], comp[n_t] = 1e6 * lateness, 1e6 * (done - wake)
                     n_t += 1
                     cycle += 1
@@ -412,6 +438,7 @@ class Runner:
                         sup.trip(time.monotonic(), "the trial did not end (the device's time stopped advancing)")
                 if gc_was:
                     gc.enable()
+                sys.setswitchinterval(switch_was)
                 trials[i]["status"] = status
                 trials[i]["cycles"] = c_trial
                 if not killed:
@@ -432,6 +459,7 @@ class Runner:
         finally:
             if gc_was:
                 gc.enable()
+            sys.setswitchinterval(switch_was)
         timing = {"mode": opt.mode, "period_us": 1e6 * period, "cycles": n_t, "overruns": overruns,
                   "jitter": _percentiles(late[:n_t]) if realtime else _percentiles(np.zeros(0)),
                   "latency": _percentiles(comp[:n_t])}
