@@ -146,7 +146,7 @@ def test_device_watchdog_goes_safe_within_the_heartbeat_timeout(run):
     script += [(0.0005 + i * p, _pk("command", ack_seq=1 + i, u=np.array([5.0, -3.0]))) for i in range(int(t_last / p))]
     script += [(0.3, _pk("shutdown"))]
     link = ScriptedLink(clock, script)
-    stats = serve(dev, link, mode="realtime", clock=clock, sleep=clock.sleep)
+    stats = serve(dev, link, mode="realtime", clock=clock)
     assert stats["watchdog_trips"] == 1
     safe = [(t, s) for t, s in link.sent if s.flags & FLAG_SAFE]
     t_safe = safe[0][0]
@@ -165,7 +165,7 @@ def test_device_ignores_commands_computed_from_stale_samples(run):
     script += [(0.0305 + i * p, _pk("command", ack_seq=max(1, i + 1), u=np.array([5.0, -3.0]))) for i in range(100)]
     script += [(0.2, _pk("shutdown"))]
     link = ScriptedLink(clock, script)
-    stats = serve(dev, link, mode="realtime", clock=clock, sleep=clock.sleep)
+    stats = serve(dev, link, mode="realtime", clock=clock)
     assert stats["stale_commands"] > 90 and stats["watchdog_trips"] == 1
     assert dev.safe_log[0][0] <= X + 2 * p
 

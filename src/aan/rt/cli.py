@@ -35,6 +35,10 @@ def _sets(items: list[str]) -> dict:
 def device_cmd(scenario: str = typer.Option("cao2021/3.1", "--scenario", help="simulate this scenario's robot with "
                                             "its patient and task"),
                set_: List[str] = typer.Option([], "--set", help="override a scenario setting: KEY=VALUE"),
+               robot: Optional[str] = typer.Option(None, "--robot", help="instead of a scenario: arm2 | sea | "
+                                                   "hipknee, with --patient"),
+               patient: str = typer.Option("none", "--patient", help="with --robot: none | constant:T1,T2 [N m]"),
+               dt: float = typer.Option(1e-3, "--dt", help="with --robot: integration step [s]"),
                port: int = typer.Option(5555, "--port", help="UDP port to listen on (0: any free port, printed)"),
                host: str = typer.Option("127.0.0.1", "--host", help="address to bind"),
                mode: str = typer.Option("realtime", "--mode", help="realtime (own clock, heartbeat watchdog) | "
@@ -56,7 +60,8 @@ def device_cmd(scenario: str = typer.Option("cao2021/3.1", "--scenario", help="s
     if mode not in ("realtime", "lockstep"):
         _error(f"--mode must be realtime or lockstep, got {mode!r}")
         raise typer.Exit(EXIT_USAGE)
-    spec = {"scenario": scenario, "sets": _sets(set_), "port": port, "host": host, "mode": mode, "period": period,
+    spec = {"scenario": scenario, "sets": _sets(set_), "robot": robot, "patient": patient, "dt": dt,
+            "port": port, "host": host, "mode": mode, "period": period,
             "safe_reaction": safe_reaction, "damping": damping, "heartbeat_timeout": heartbeat_timeout,
             "sensor_faults": list(fault), "idle_timeout": idle_timeout}
 
@@ -65,7 +70,7 @@ def device_cmd(scenario: str = typer.Option("cao2021/3.1", "--scenario", help="s
             if "error" in msg:
                 _error(msg["error"])
                 raise typer.Exit(EXIT_USAGE)
-            err.print(f"aan rt device: {msg['info']['robot']} from {scenario} ({mode}), listening on "
+            err.print(f"aan rt device: {msg['info']['robot']} from {robot and f'--robot {robot}' or scenario} ({mode}), listening on "
                       f"udp://{host}:{msg['port']} (Ctrl-C to stop)")
 
         def close(self):

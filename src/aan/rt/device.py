@@ -195,25 +195,42 @@ class SimulatedDevice(Device):
         self._fresh = True
 
 
+#: the device's wait for its next period ends this early [s] (select wakes ~50 µs late on a general-purpose kernel)
+WAKE_EARLY = 5e-5
+
+
 def serve(device: SimulatedDevice, link, *, mode: str = "lockstep", stop=None, idle_timeout: float = 30.0,
-          clock=time.monotonic, sleep=time.sleep) -> dict:
+          clock=time.monotonic) -> dict:
     """Run ``device`` behind ``link`` (an ``aan.rt.udp.DeviceLink``) until SHUTDOWN, ``stop()`` or
     ``idle_timeout`` [s] without any packet.
 
     ``mode="lockstep"``: the device advances one period per COMMAND that acknowledges its newest sample (a
     repeated command gets the same sample again, so a lost packet costs a retry, never a step).
 
-    ``mode="realtime"``: it advances every period on its own clock (absolute deadlines, ``clock``/``sleep``
-    injectable for tests) with the newest command. **Heartbeat watchdog**: a command counts only if it was
+    ``mode="realtime"``: it advances every period on its own clock (absolute deadlines, waiting in
+    ``link.poll``; ``clock`` injectable for tests) with the newest command. **Heartbeat watchdog**: a command counts only if it was
     computed from a sample at most ``heartbeat_timeout`` old (``(seq − ack_seq) · period``: a delayed link
     cannot keep the device running on stale commands); when no such command arrived for longer than
     ``heartbeat_timeout``, the device applies its safe reaction (zero torque or −B q̇) at the next period and
     reports ``FLAG_SAFE`` until the next RESET. Returns counters.
     """
-    from . import protocol as P
-
     choice("mode", mode, ("lockstep", "realtime"))
     stats = {"commands": 0, "stale_commands": 0, "resets": 0, "periods": 0, "watchdog_trips": 0}
+    import gc
+
+    gc_was = gc.isenabled()
+    if mode == "realtime":
+        gc.disable()  # a collection in a period would delay the samples (a few ms in a large process)
+    try:
+        return _serve_loop(device, link, mode, stop, idle_timeout, clock, stats)
+    finally:
+        if gc_was:
+            gc.enable()
+
+
+def _serve_loop(device, link, mode, stop, idle_timeout, clock, stats):
+    from . import protocol as P
+
     u_cmd = None
     last_cmd = last_packet = next_t = clock()
     running = False
@@ -229,7 +246,9 @@ def serve(device: SimulatedDevice, link, *, mode: str = "lockstep", stop=None, i
     while True:
         if stop is not None and stop():
             break
-        packets = link.poll(0.05 if mode == "lockstep" or not running else 0.0)
+        # wait in the kernel (select) for a packet or the next deadline, not in a spin
+        wait = 0.05 if mode == "lockstep" or not running else max(0.0, next_t - clock() - WAKE_EARLY)
+        packets = link.poll(wait)
         now = clock()
         if packets:
             last_packet = now
@@ -277,10 +296,6 @@ def serve(device: SimulatedDevice, link, *, mode: str = "lockstep", stop=None, i
                 next_t += period
                 if now > next_t + period:  # overran: skip the missed deadlines
                     next_t = now + period
-            else:
-                rem = next_t - now
-                if rem > 3e-4:
-                    sleep(rem - 2e-4)
         elif clock() - last_packet > idle_timeout:
             return stats
     return stats

@@ -27,7 +27,8 @@ def device_main(spec: dict, conn=None) -> dict:
     from .udp import DeviceLink
 
     try:
-        run = scenario_run(spec["scenario"], spec.get("sets"), spec.get("run"))
+        run = (scenario_run(spec["scenario"], spec.get("sets"), spec.get("run")) if spec.get("robot") is None
+               else plain_run(spec["robot"], spec.get("patient", "none"), spec.get("dt", 1e-3)))
         plan = split_faults(list(spec.get("sensor_faults", ())))
         if plan.process or plan.needs_proxy:
             raise ConfigError(f"only sensor faults act in the device; got {spec.get('sensor_faults')}")
@@ -54,6 +55,35 @@ def device_main(spec: dict, conn=None) -> dict:
     finally:
         link.close()
     return stats
+
+
+def plain_run(robot: str, patient: str = "none", dt: float = 1e-3):
+    """A device without a scenario: ``robot`` (arm2 | sea | hipknee) at rest at q = 0 with ``patient`` ("none",
+    or "constant:T1,T2" [N m]) and a set-point task at q = 0 (what the patient is shown)."""
+    from ..compare.methods import ROBOTS, make_robot
+    from ..patients import ConstantTorque
+    from ..scenarios import Run
+    from ..sim import SafetyConfig, SimOptions
+    from ..trajectories import Setpoint
+
+    if robot not in ROBOTS:
+        raise ConfigError(f"unknown robot {robot!r}; choose from {', '.join(ROBOTS)}")
+    r = make_robot(robot)
+    kind, _, args = patient.partition(":")
+    if kind == "none" and not args:
+        tau = [0.0] * r.n_dof
+    elif kind == "constant":
+        try:
+            tau = [float(v) for v in args.split(",")]
+        except ValueError:
+            tau = []
+        if len(tau) != r.n_dof:
+            raise ConfigError(f"--patient constant:T1,T2 needs {r.n_dof} torques [N m], got {args!r}")
+    else:
+        raise ConfigError(f"--patient must be 'none' or 'constant:T1,T2' [N m], got {patient!r}")
+    zero = [0.0] * r.n_dof
+    return Run(robot, f"{robot} device", r, ConstantTorque(tau), Setpoint(zero), None, zero, zero,
+               SimOptions(dt=dt, trial_period=max(dt, 1.0)), SafetyConfig())
 
 
 class DeviceProcess:

@@ -160,13 +160,17 @@ class CycleLog:
         self.nxp, self.n_dof, self.nu = nxp, n_dof, nu
         self._o = len(_COLS_FIXED)
 
-    def add(self, cycle, trial, m, t_host, sample, state, late, compute, overrun, law_called, u_raw, u, written):
+    def add(self, cycle, trial, m, t_host, sample, state, late, compute, overrun, law_called, u_raw, u, written,
+            now=None):
+        """One cycle; ``t_host`` is the run's time [s], ``now`` the absolute host time of the cycle (for the age of
+        the sample, whose ``t_host`` is absolute)."""
         if self.n >= self.data.shape[0]:
             self.data = np.concatenate([self.data, np.full_like(self.data, np.nan)])
         row = self.data[self.n]
         row[0], row[1], row[2], row[3] = cycle, trial, m, t_host
         if sample is not None:
-            row[4], row[5], row[6] = sample.t, sample.seq, 1e6 * (t_host - sample.t_host) if sample.t_host else np.nan
+            age = 1e6 * (now - sample.t_host) if (sample.t_host and now is not None) else np.nan
+            row[4], row[5], row[6] = sample.t, sample.seq, age
             o = self._o
             row[o:o + self.nxp] = sample.x
             row[o + self.nxp:o + self.nxp + self.n_dof] = sample.tau_meas
@@ -417,7 +421,7 @@ class Runner:
                         overruns += 1
                     sup.end_cycle(done, bool(overrun))
                     log.add(cycle, i, m if law else np.nan, wake - t_start, sample, sup.state, 1e6 * lateness,
-                            1e6 * (done - wake), overrun, law, u_raw, u, written)
+                            1e6 * (done - wake), overrun, law, u_raw, u, written, now=now)
                     late[n_t], comp[n_t] = 1e6 * lateness, 1e6 * (done - wake)
                     n_t += 1
                     cycle += 1

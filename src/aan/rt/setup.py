@@ -17,6 +17,12 @@ from .limits import RtLimits
 
 #: the rate limit used when the scenario's safety stage has none (finite, far above any law's change per period)
 UNLIMITED_RATE = 1e9  # N m/s
+#: staleness limit of the simulation bounds [periods]: a Python loop on a general-purpose kernel (this
+#: project's 2-core VM, SCHED_FIFO granted) sees a few 4–6 ms gaps per 10 s at 1 kHz without any fault
+#: (benchmarks/bench_rt.py); 3 periods (RtLimits' default) stops such a run within seconds
+STALE_PERIODS = 10
+#: overruns tolerated per 1000 cycles in the simulation bounds (~13 per 10 s measured there)
+OVERRUN_BUDGET = 50
 
 
 def scenario_run(scenario_id: str, sets: dict | None = None, run: str | None = None):
@@ -56,7 +62,8 @@ def limits_for_run(run, **overrides) -> RtLimits:
 
     torque_max = the stage's torque_limit; torque_rate_max = its rate_limit (or :data:`UNLIMITED_RATE`);
     interaction_max = its torque_sensor_limit; hard position and velocity limits = the robot's
-    ``workspace_limits``, soft position limits 2 % of the range inside them; a zero-torque stop reaction.
+    ``workspace_limits``, soft position limits 2 % of the range inside them; a zero-torque stop reaction;
+    stale after :data:`STALE_PERIODS` periods and at most :data:`OVERRUN_BUDGET` overruns in 1000 cycles.
     """
     robot, safety = run.robot, run.safety
     n = robot.n_dof
@@ -71,7 +78,8 @@ def limits_for_run(run, **overrides) -> RtLimits:
               position_hard_lo=tuple(lo), position_hard_hi=tuple(hi),
               velocity_max=tuple(min(float(v), safety.velocity_limit) for v in ws.velocity),
               torque_max=tuple(float(v) for v in tl), torque_rate_max=(rate,) * n,
-              interaction_max=(float(safety.torque_sensor_limit),) * n,
+              interaction_max=(float(safety.torque_sensor_limit),) * n, stale_periods=STALE_PERIODS,
+              overrun_budget=OVERRUN_BUDGET, overrun_window=1000,
               source=(f"simulation bounds: {type(robot).__name__}.workspace_limits ({ws.source}) and the "
                       f"scenario's SafetyConfig; not a risk file"))
     kw.update(overrides)
