@@ -1,4 +1,4 @@
-"""Command line: ``aan list | show | run | reproduce | compare | bench | rt``."""
+"""Command line: ``aan list | show | run | reproduce | compare | bench | rt | sweep``."""
 
 from __future__ import annotations
 
@@ -455,8 +455,10 @@ def bench(as_json: bool = typer.Option(False, "--json", help="print one JSON obj
 
 
 from .rt.cli import rt_app  # noqa: E402  (typer only; the runtime loads on use)
+from .sweep.cli import sweep_app  # noqa: E402  (typer only; dask loads on use)
 
 app.add_typer(rt_app, name="rt")
+app.add_typer(sweep_app, name="sweep")
 
 
 def main():  # pragma: no cover

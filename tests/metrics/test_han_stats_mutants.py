@@ -102,7 +102,7 @@ def test_a_failed_subject_is_excluded_with_null_statistics_and_its_holds_are_cou
     status = np.zeros((TRIALS, 3), dtype=np.int64)
     status[5, 1] = 1                                  # subject 2 diverged in operation 6
     counters = np.zeros((TRIALS, 3, len(COUNTER_NAMES)), dtype=np.int64)
-    counters[:, 0, 2:] = 7                            # subject 1: rate-limit / saturation counts are not holds
+    counters[:, 0, 2:4] = 7                           # subject 1: rate-limit / saturation counts are not holds
     counters[6, 1, 0] = 3                             # subject 2, after its fault: 3 sensor holds
     counters[7, 1, 1] = 2                             # and 2 command holds
     res = _result(err, u1, status=status, counters=counters)
