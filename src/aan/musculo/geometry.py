@@ -76,7 +76,12 @@ import numpy as np
 
 from .._cache import cache_root
 from .._validate import ConfigError, MissingExtra, UnwritableDirectory, cut, finite, positive
+from ..sim._stack import stack_array
 from ..sim.layout import Layout
+
+#: most muscles a packed geometry may hold (the compiled evaluation's stack accumulators)
+MAX_GEOMETRY_MUSCLES = 64
+_SPLIT_ENTRIES = 2 * MAX_GEOMETRY_MUSCLES  # a compile-time constant for stack_array
 
 __all__ = [
     "MUSCLES",
@@ -465,24 +470,50 @@ def geometry_eval(packed, q_hip, q_knee, l_out, r_out):
         Written: ``r_out[2 m] = ∂l_m/∂q_hip``, ``r_out[2 m + 1] = ∂l_m/∂q_knee`` [m].
     """
     M = int(packed[G_M])
+    split = stack_array(_SPLIT_ENTRIES)
+    geometry_eval_split(packed, q_hip, q_knee, l_out, split)
+    for m in range(M):  # [hip (M) | knee (M)] → (hip, knee) pairs
+        r_out[2 * m] = split[m]
+        r_out[2 * m + 1] = split[M + m]
+
+
+@nb.njit(cache=True, inline="always")
+def geometry_eval_split(packed, q_hip, q_knee, l_out, r_out):
+    """:func:`geometry_eval` with the moment arms split by joint: ``r_out[m] = ∂l_m/∂q_hip``,
+    ``r_out[M + m] = ∂l_m/∂q_knee`` [m] (the same numbers; contiguous per joint, so the loop over muscles
+    vectorises: the muscle model's kernel uses this form)."""
+    M = int(packed[G_M])
     nh = int(packed[G_NH])
     nk = int(packed[G_NK])
     h = packed[G_STEP]
     i, tx = _cell(q_hip, packed[G_HIP0], h, packed[G_HIP_LO], packed[G_HIP_HI], nh)
     j, ty = _cell(q_knee, packed[G_KNEE0], h, packed[G_KNEE_LO], packed[G_KNEE_HI], nk)
-    for m in range(M):
-        l_out[m] = 0.0
-        r_out[2 * m] = 0.0
-        r_out[2 * m + 1] = 0.0
+    # accumulate on the stack, indexed by unsigned integers: numba then emits no negative-index wraparound
+    # and LLVM vectorises the loops over muscles (1.75x; the same sums in the same order, bit for bit)
+    al = stack_array(MAX_GEOMETRY_MUSCLES)
+    ah = stack_array(MAX_GEOMETRY_MUSCLES)
+    ak = stack_array(MAX_GEOMETRY_MUSCLES)
+    wy = stack_array(4)
+    Mu = np.uint64(M)
+    for m in range(Mu):
+        al[m] = 0.0
+        ah[m] = 0.0
+        ak[m] = 0.0
+    for b in range(4):
+        wy[b] = _cr_weight(ty, b)
     for a in range(4):
         wa = _cr_weight(tx, a)
         for b in range(4):
-            w = wa * _cr_weight(ty, b)
-            base = GEOM_HEADER + ((i - 1 + a) * nk + (j - 1 + b)) * 3 * M
-            for m in range(M):
-                l_out[m] += w * packed[base + m]
-                r_out[2 * m] += w * packed[base + M + m]
-                r_out[2 * m + 1] += w * packed[base + 2 * M + m]
+            w = wa * wy[b]
+            base = np.uint64(GEOM_HEADER + ((i - 1 + a) * nk + (j - 1 + b)) * 3 * M)
+            for m in range(Mu):
+                al[m] += w * packed[base + m]
+                ah[m] += w * packed[base + Mu + m]
+                ak[m] += w * packed[base + np.uint64(2) * Mu + m]
+    for m in range(Mu):
+        l_out[m] = al[m]
+        r_out[m] = ah[m]
+        r_out[Mu + m] = ak[m]
 
 
 def _cr_weights_np(t):
@@ -515,6 +546,8 @@ class MuscleGeometry:
         tab = np.asarray(self.table, float)
         M = len(self.muscles)
         shape = (self.grid.n_hip, self.grid.n_knee, 3, M)
+        if M > MAX_GEOMETRY_MUSCLES:
+            raise ConfigError(f"a geometry holds at most {MAX_GEOMETRY_MUSCLES} muscles, got {M}")
         if tab.shape != shape:
             raise ConfigError(f"table must have shape {shape}, got {tab.shape}")
         if not np.all(np.isfinite(tab)):

@@ -111,6 +111,14 @@ def nb_mtu_force_parts(l_mt, ldot_mt, F0, l0, l_ts, h, vmax, gamma, k_pe, eps0, 
 
 
 @nb.njit(cache=True, inline="always")
+def nb_mtu_force_active(l_mt, ldot_mt, F0, l0, l_ts, h, vmax, gamma, A_f, f_len):
+    """F_a [N] of :func:`nb_mtu_force_parts` alone (the same arithmetic), for a model without fibre passive forces."""
+    lm, c, vm = nb_fibre(l_mt, ldot_mt, l_ts, h)
+    ln = lm / l0
+    return F0 * nb_active_force_length(ln, gamma) * nb_force_velocity(vm / vmax, A_f, f_len) * c
+
+
+@nb.njit(cache=True, inline="always")
 def nb_mtu_force(a, alpha, l_mt, ldot_mt, F0, l0, l_ts, h, vmax, gamma, k_pe, eps0, A_f, f_len):
     """Muscle-tendon force F_mt = α (F_pe + F_ce) cos φ [N], eq. (2)."""
     fa, fp = nb_mtu_force_parts(l_mt, ldot_mt, F0, l0, l_ts, h, vmax, gamma, k_pe, eps0, A_f, f_len)

@@ -38,8 +38,8 @@ from scipy.optimize import lsq_linear
 from .._validate import ConfigError, choice, finite, positive
 from ..sim.layout import Layout
 from .channels import CHANNELS, channel_matrix
-from .geometry import MuscleGeometry, geometry_eval, load_geometry
-from .hill import mtu_force_parts, nb_mtu_force_parts
+from .geometry import MuscleGeometry, geometry_eval, geometry_eval_split, load_geometry
+from .hill import mtu_force_parts, nb_mtu_force_active, nb_mtu_force_parts
 from .parameters import MuscleParameters
 from .passive import nb_riener_edrich_1999, riener_edrich_1999
 
@@ -90,9 +90,10 @@ def muscle_torque(pg, pm, q_hip, q_knee, qd_hip, qd_knee, act, alpha, tau_out, l
     tau_out : (2,) float64
         Written: [τ_hip, τ_knee] [N m], flexion positive.
     l_scr : (M,) float64, r_scr : (2 M,) float64
-        Scratch for the geometry (overwritten: l_mt [m], moment arms [m]).
+        Scratch for the geometry (overwritten: l_mt [m], moment arms [m], hip then knee:
+        :func:`aan.musculo.geometry.geometry_eval_split`).
     """
-    geometry_eval(pg, q_hip, q_knee, l_scr, r_scr)
+    geometry_eval_split(pg, q_hip, q_knee, l_scr, r_scr)
     M = int(pm[H_M])
     gamma = pm[H_GAMMA]
     k_pe = pm[H_KPE]
@@ -105,11 +106,17 @@ def muscle_torque(pg, pm, q_hip, q_knee, qd_hip, qd_knee, act, alpha, tau_out, l
     t1 = 0.0
     for m in range(M):
         o = MUSCLE_HEADER + MUSCLE_STRIDE * m
-        rh = r_scr[2 * m]
-        rk = r_scr[2 * m + 1]
-        fa, fp = nb_mtu_force_parts(l_scr[m], rh * qd_hip + rk * qd_knee, pm[o + R_F0], pm[o + R_L0], pm[o + R_LTS],
-                                    pm[o + R_H], pm[o + R_VMAX], gamma, k_pe, eps0, A_f, f_len)
-        F = alpha * (act[m] * fa + fibre_passive * fp)
+        rh = r_scr[m]
+        rk = r_scr[M + m]
+        if mode == 0:
+            fa, fp = nb_mtu_force_parts(l_scr[m], rh * qd_hip + rk * qd_knee, pm[o + R_F0], pm[o + R_L0],
+                                        pm[o + R_LTS], pm[o + R_H], pm[o + R_VMAX], gamma, k_pe, eps0, A_f, f_len)
+            F = alpha * (act[m] * fa + fibre_passive * fp)
+        else:
+            # no fibre passive force: skip its exponentials (F = α (a F_a + 0 · F_p), the same number)
+            fa = nb_mtu_force_active(l_scr[m], rh * qd_hip + rk * qd_knee, pm[o + R_F0], pm[o + R_L0],
+                                     pm[o + R_LTS], pm[o + R_H], pm[o + R_VMAX], gamma, A_f, f_len)
+            F = alpha * (act[m] * fa + 0.0)
         t0 -= F * rh
         t1 -= F * rk
     if mode == 1:
