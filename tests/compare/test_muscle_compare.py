@@ -68,6 +68,7 @@ def _run(robot, task, coh, subs, idx, settings, trials=2, T=0.3):
                     robot_params=sub.robot_params(robot))
 
 
+@pytest.mark.slow  # ~40 s (6 single Xu runs besides the batch); the tiny end-to-end comparison stays in CI
 def test_each_robot_of_a_batch_of_patients_and_settings_is_its_own_run(setup):
     """3 different muscle patients × 2 settings in one batch = 6 single runs (τ̂_h, τ_h, state, records)."""
     robot, task, coh, subs = setup
