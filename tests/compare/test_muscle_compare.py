@@ -68,7 +68,7 @@ def _run(robot, task, coh, subs, idx, settings, trials=2, T=0.3):
                     robot_params=sub.robot_params(robot))
 
 
-@pytest.mark.slow  # ~40 s (6 single Xu runs besides the batch); the tiny end-to-end comparison stays in CI
+@pytest.mark.slow  # ~40 s (6 single Xu runs besides the batch); CI keeps the builder and the kernel tests
 def test_each_robot_of_a_batch_of_patients_and_settings_is_its_own_run(setup):
     """3 different muscle patients × 2 settings in one batch = 6 single runs (τ̂_h, τ_h, state, records)."""
     robot, task, coh, subs = setup
@@ -90,6 +90,7 @@ def test_each_robot_of_a_batch_of_patients_and_settings_is_its_own_run(setup):
     assert len(set(np.round(lv, 12))) == 3 and np.all(lv > 0)
 
 
+@pytest.mark.slow  # ~40 s compiling the row-estimator law and the muscle patient (factory kernels, not disk-cached)
 def test_xu_with_emg_runs_in_a_tiny_comparison():
     spec = CompareSpec(methods=("xu",), robot="hipknee", task="gait", n_train=2, n_test=6, budget=2, trials=2,
                        seed=1, patients="muscle")

@@ -84,6 +84,7 @@ def test_lockstep_over_udp_with_a_device_process():
     assert rr.commands_over_limit(run.safety.torque_limit, 1e9, 1e-3) == 0
 
 
+@pytest.mark.slow  # ~20 s of compiling; Cao, Han and the UDP run are the CI subset
 def test_lockstep_xu_law_with_an_observer():
     """Xu's law (deformation, gain modification, τ̂_h from the GM observer: controller states, Euler-updated at
     the control instants) on the hip–knee robot, as ``aan compare`` builds it, with a constant patient."""

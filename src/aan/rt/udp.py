@@ -114,7 +114,26 @@ class HostCounters:
         return asdict(self)
 
 
-class UdpDevice(Device):
+class _SocketEnd:
+    """Closing, the context manager and the repr of one end of the link (``self._sock``, ``self.url``)."""
+
+    def close(self) -> None:
+        """Close the socket; sends nothing. Idempotent."""
+        if not self._closed:
+            self._closed = True
+            self._sock.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.url!r})"
+
+
+class UdpDevice(_SocketEnd, Device):
     """The host side of the link: a :class:`~aan.rt.types.Device` at ``udp://HOST:PORT``.
 
     Parameters
@@ -399,20 +418,6 @@ class UdpDevice(Device):
         self._check_open()
         self._send(P.encode_shutdown(self._next_seq(), time.monotonic()))
 
-    def close(self) -> None:
-        """Close the socket; sends nothing. Idempotent."""
-        if not self._closed:
-            self._closed = True
-            self._sock.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-    def __repr__(self) -> str:
-        return f"UdpDevice({self.url!r})"
 
 
 @dataclass
@@ -433,7 +438,7 @@ class DeviceCounters:
         return asdict(self)
 
 
-class DeviceLink:
+class DeviceLink(_SocketEnd):
     """The device's end of the link: a bound, non-blocking UDP socket.
 
     Parameters
@@ -572,17 +577,3 @@ class DeviceLink:
         self._seq += 1
         return self.send_raw(P.encode_info(self._seq, time.monotonic() if stamp is None else stamp, info))
 
-    def close(self) -> None:
-        """Close the socket (idempotent)."""
-        if not self._closed:
-            self._closed = True
-            self._sock.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-    def __repr__(self) -> str:
-        return f"DeviceLink({self.url!r})"
