@@ -107,3 +107,23 @@ def test_lockstep_xu_law_with_an_observer():
     assert _max_dq(run, res, rr) <= 1e-9
     for k, v in res.records[1].items():
         assert ctl.records[1][k] == pytest.approx(float(v[0]), rel=1e-12, abs=1e-12), k
+
+
+def test_profile_instants_without_a_sample_take_the_next_sample_s_value():
+    """Real time can skip a control instant (two samples in one cycle): the profile buffer the next trial reads
+    gets the next sample's value there, never an older trial's entry (the buffers are reused)."""
+    run = scenario_run("cao2021/3.1", {"trials": 1, "trial_period": 0.01})
+    ctl = controller_for_run(run)
+    dev = device_for_run(run)
+    q0, qd0 = one_robot(run)
+    ctl.params_for(0)
+    dev.reset(0, np.r_[q0, qd0])
+    s = dev.read()
+    ctl.begin_trial(0, s)
+    ctl._cur[:] = -12345.0  # what an older trial left in the reused buffer
+    for m in (0, 1, 4, 5, 9, 10):  # instants 2, 3, 6, 7, 8 had no sample
+        ctl.compute(s, m)
+        ctl.commit(ctl.u.copy(), m, advance=m < 10)
+    assert not np.any(ctl._cur == -12345.0)
+    np.testing.assert_array_equal(ctl._cur[2], ctl._cur[4])  # instants 2, 3 take instant 4's value
+    np.testing.assert_array_equal(ctl._cur[6], ctl._cur[9])

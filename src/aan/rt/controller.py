@@ -144,6 +144,7 @@ class RtController:
         self._sum = np.zeros(self.n_sig)
         self._sumsq = np.zeros(self.n_sig)
         self._n = 0
+        self._m_last = -1
 
     def end_trial(self, complete: bool = True) -> TrialSummary:
         """Close the trial: its summary joins the adapter's history (only a complete trial's; a stopped trial
@@ -185,7 +186,10 @@ class RtController:
         self._sumsq += s * s
         self._n += 1
         if self.npf:
-            self._cur[m] = self.pout[: self.npf]
+            # instants without a sample (real time: two samples in one cycle) take this sample's value, so the
+            # next trial never reads an older trial's entries from the reused buffer
+            self._cur[self._m_last + 1:m + 1] = self.pout[: self.npf]
+        self._m_last = max(self._m_last, m)
         if advance and self.nz:
             self.steps.observer_update(self.xc, self.pc, self.pst, np.ascontiguousarray(u_sent, float), self.dm,
                                        self.zd, self.w, self.period)
