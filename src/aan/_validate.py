@@ -78,6 +78,15 @@ def nonnegative(name: str, value: float) -> float:
     return v
 
 
+def multiple(name: str, value: float, step_name: str, step: float) -> int:
+    """``value / step`` as an integer >= 1 (within 1e-9 relative), else a :class:`ConfigError` naming both."""
+    v, h = positive(name, value), positive(step_name, step)
+    n = v / h
+    if not (n >= 1 - 1e-9 and abs(n - round(n)) <= 1e-9 * max(1.0, n)):
+        raise ConfigError(f"{name} ({value} s) must be an integer multiple (>= 1) of {step_name} ({step} s)")
+    return int(round(n))
+
+
 def in_open_interval(name: str, value: float, lo: float, hi: float) -> float:
     v = finite(name, value)
     if not lo < v < hi:

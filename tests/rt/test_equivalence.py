@@ -127,3 +127,27 @@ def test_profile_instants_without_a_sample_take_the_next_sample_s_value():
     assert not np.any(ctl._cur == -12345.0)
     np.testing.assert_array_equal(ctl._cur[2], ctl._cur[4])  # instants 2, 3 take instant 4's value
     np.testing.assert_array_equal(ctl._cur[6], ctl._cur[9])
+
+
+@pytest.mark.parametrize("value, step, n", [(1.0, 1e-3, 1000), (3e-3, 1e-3, 3), (1e-3, 1e-3, 1), (0.3, 0.1, 3)])
+def test_period_multiples(value, step, n):
+    from aan._validate import multiple
+
+    assert multiple("T", value, "dt", step) == n
+
+
+@pytest.mark.parametrize("value, step", [(1.5e-3, 1e-3), (5e-4, 1e-3), (0.0, 1e-3), (1e-3, -1.0)])
+def test_periods_that_are_not_multiples_are_refused(value, step):
+    from aan._validate import ConfigError, multiple
+
+    with pytest.raises(ConfigError, match="T|dt"):
+        multiple("T", value, "dt", step)
+
+
+
+def test_a_device_period_that_is_not_a_multiple_of_dt_is_refused():
+    from aan._validate import ConfigError
+
+    run = scenario_run("cao2021/3.1", {"trials": 1, "trial_period": 1.0})
+    with pytest.raises(ConfigError, match="must be an integer multiple"):
+        device_for_run(run, period=1.5e-3)

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import ConfigError
+from .._validate import ConfigError, multiple
 from ..sim.components import TrialSummary, check_compatible, static_block
 from ..sim.layout import D_F1, D_F2, N_DYN
 from .kernels import controller_steps
@@ -64,11 +64,8 @@ class RtController:
         check_compatible(robot, controller)
         self.robot, self.reference, self.controller = robot, reference, controller
         self.period = float(period)
-        m = trial_period / period
-        if not (m >= 1 - 1e-9 and abs(m - round(m)) <= 1e-9 * max(1.0, m)):
-            raise ConfigError(f"trial_period ({trial_period}) must be an integer multiple of the control period "
-                              f"({period})")
-        self.n_cycles = int(round(m))  #: control instants per trial after the first (M; samples 0..M)
+        #: control instants per trial after the first (M; samples 0..M)
+        self.n_cycles = multiple("trial_period", trial_period, "the control period", period)
         self.steps = controller_steps(robot, reference, controller)
         self.n_dof, self.nxp, self.nz, self.nu = robot.n_dof, robot.nx, controller.nz, controller.nu
         n_model = robot.n_model_params

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from .._validate import ConfigError, choice, positive
+from .._validate import ConfigError, choice, multiple, positive
 from .kernels import device_steps
 from .types import FLAG_FAULT, FLAG_RESET, FLAG_SAFE, Device, DeviceInfo, Sample
 
@@ -59,11 +59,7 @@ class SimulatedDevice(Device):
     def __init__(self, robot, patient, reference, *, dt: float, period: float, robot_params=None,
                  safe_reaction: str = "zero", damping=2.0, torque_limit=None, heartbeat_timeout: float = 0.02,
                  sensor_faults=()):
-        positive("dt", dt)
-        positive("period", period)
-        ce = period / dt
-        if abs(ce - round(ce)) > 1e-9 * max(1.0, ce) or round(ce) < 1:
-            raise ConfigError(f"period ({period}) must be an integer multiple of dt ({dt})")
+        n_sub = multiple("period", period, "dt", dt)
         choice("safe_reaction", safe_reaction, ("zero", "damping"))
         positive("heartbeat_timeout", heartbeat_timeout)
         if patient.adapter(1) is not None:
@@ -73,7 +69,7 @@ class SimulatedDevice(Device):
             raise ConfigError(f"{type(patient).__name__} acts on {patient.n_dof} joints; "
                               f"{type(robot).__name__} has {robot.n_dof}")
         self.robot, self.patient, self.reference = robot, patient, reference
-        self.dt, self.period, self.n_sub = float(dt), float(period), int(round(ce))
+        self.dt, self.period, self.n_sub = float(dt), float(period), n_sub
         self.steps = device_steps(robot, patient, reference)
         self.pp = _one_row("robot params", robot.packed() if robot_params is None else robot_params)
         self.ph = _one_row("patient params", patient.packed())

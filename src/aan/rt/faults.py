@@ -43,7 +43,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from .._validate import ConfigError, cut
+from .._validate import ConfigError, cut, nonnegative
 from .types import Sample
 
 INF = math.inf
@@ -53,13 +53,6 @@ def _prob(name: str, v) -> float:
     v = float(v)
     if not (0.0 <= v <= 1.0):
         raise ConfigError(f"{name} must be a probability in [0, 1], got {v!r}")
-    return v
-
-
-def _nonneg(name: str, v) -> float:
-    v = float(v)
-    if not (v >= 0.0) or math.isinf(v):
-        raise ConfigError(f"{name} must be a finite number >= 0, got {v!r}")
     return v
 
 
@@ -108,7 +101,7 @@ class LinkFaults:
         for name in ("loss", "reorder", "duplicate"):
             object.__setattr__(self, name, _prob(name, getattr(self, name)))
         for name in ("delay", "jitter"):
-            object.__setattr__(self, name, _nonneg(name, getattr(self, name)))
+            object.__setattr__(self, name, nonnegative(name, getattr(self, name)))
         t_on, t_off = _window(self.t_on, self.t_off)
         object.__setattr__(self, "t_on", t_on)
         object.__setattr__(self, "t_off", t_off)

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .._validate import ConfigError
+from .._validate import ConfigError, multiple
 from .limits import RtLimits
 
 #: the rate limit used when the scenario's safety stage has none (finite, far above any law's change per period)
@@ -50,10 +50,7 @@ def one_robot(run):
 def period_of(run, period: float | None) -> float:
     """The control period: ``period``, or the run's step dt (the ``zoh`` equivalent of the papers' loops)."""
     p = float(run.options.dt if period is None else period)
-    ce = p / run.options.dt
-    if not (p > 0 and abs(ce - round(ce)) <= 1e-9 * max(1.0, ce) and round(ce) >= 1):
-        raise ConfigError(f"the control period ({p} s) must be a positive integer multiple of the run's dt "
-                          f"({run.options.dt} s)")
+    multiple("the control period", p, "the run's dt", run.options.dt)
     return p
 
 

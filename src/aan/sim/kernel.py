@@ -151,7 +151,6 @@ def _cached_loop_module(kernels: dict, config: dict, parallel: bool, source: str
     head += [f"{k} = {config[k]!r}" for k in sorted(config)]
     head += ["CACHE = True", f"PARALLEL = {parallel!r}", ""]
     key = hashlib.sha256("\n".join([nb.__version__, sys.version, package_source_hash(), *head]).encode()).hexdigest()[:24]
-    key = hashlib.sha256((key + body).encode()).hexdigest()[:24] if source is not None else key
     name = f"{prefix}_{key}"
     if name in sys.modules:
         return sys.modules[name]
