@@ -93,6 +93,31 @@ def test_inverse_dynamics_is_consistent_with_forward_dynamics():
     np.testing.assert_allclose(robot.inverse_dynamics(x[None, :2], x[None, 2:], dx[None, 2:])[0], tau, rtol=1e-10)
 
 
+@pytest.mark.parametrize("friction", [True, False])
+def test_inverse_dynamics_along_a_trajectory_inverts_the_forward_dynamics(friction, rng):
+    """The compiled pass over T samples: at each random state and torque, q̈ from the forward kernel gives
+    back the torque (friction=False: the robot without friction), row for row."""
+    robot = HipKneeRobot() if friction else HipKneeRobot(friction=FrictionParams((0.0, 0.0), (0.0, 0.0)))
+    p = robot.packed()
+    X = rng.uniform(-1.0, 1.0, size=(200, 4)) * [1.0, 1.0, 3.0, 3.0] + [0.3, 0.6, 0.0, 0.0]
+    tau = rng.uniform(-30.0, 30.0, size=(200, 2))
+    qdd = np.empty((200, 2))
+    d, dx = np.empty(N_DYN), np.empty(4)
+    for k in range(200):
+        hipknee_dynamics(p, X[k], d)
+        hipknee_deriv(p, X[k], tau[k], np.zeros(2), d, dx)
+        qdd[k] = dx[2:]
+    got = robot.inverse_dynamics(X[:, :2], X[:, 2:], qdd, friction=friction)
+    np.testing.assert_allclose(got, tau, rtol=1e-9, atol=1e-9)
+
+
+def test_inverse_dynamics_refuses_mismatched_shapes():
+    from aan._validate import ConfigError
+
+    with pytest.raises(ConfigError, match="one shape"):
+        HipKneeRobot().inverse_dynamics(np.zeros((3, 2)), np.zeros((2, 2)), np.zeros((3, 2)))
+
+
 def test_winter_segments_and_combination():
     leg = LegParams(70.0, 1.75)
     assert leg.thigh.mass == pytest.approx(7.0) and leg.thigh.length == pytest.approx(0.42875)
