@@ -103,3 +103,31 @@ def test_only_kernels_importable_from_aan_by_name_go_into_a_generated_module():
     assert _importable(_constant) == "aan.patients.torque:_constant"
     assert _importable(local_kernel) is None             # a closure of a test function
     assert _importable(test_task_signals_are_refused_for_a_loop_that_is_not_two_dof) is None   # a module outside aan
+
+
+def test_a_kernel_made_by_an_importable_factory_is_rebuilt_by_its_call():
+    """Xu's law is made per estimator by a cached factory: the generated module imports the factory and the
+    estimator and calls it, which must hand back the very kernel the caller holds; a factory attribute that
+    names a missing factory, or whose call gives another object, leaves the loop to compile in the process."""
+    import numba as nb
+
+    from aan.controllers.xu2023 import ObserverEstimate, make_law
+    from aan.sim.kernel import FACTORY_ATTR, _kernel_lines
+
+    law = make_law(ObserverEstimate.kernel)
+    lines = _kernel_lines("ctrl_law", law)
+    assert lines is not None and lines[-1] == "ctrl_law = _factory_ctrl_law(_arg_ctrl_law_0, False)"
+    ns: dict = {}
+    exec("\n".join(lines), ns)
+    assert ns["ctrl_law"] is law and make_law(ObserverEstimate.kernel, row=False) is law
+
+    @nb.njit
+    def fake(pc, pst, t, trial, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
+        u[0] = 0.0
+
+    setattr(fake, FACTORY_ATTR, ("aan.controllers.xu2023:make_law", (ObserverEstimate.kernel, False)))
+    assert _kernel_lines("ctrl_law", fake) is None      # the call gives Xu's law, not this kernel
+    setattr(fake, FACTORY_ATTR, ("aan.controllers.xu2023:no_such_factory", ()))
+    assert _kernel_lines("ctrl_law", fake) is None
+    setattr(fake, FACTORY_ATTR, ("aan.controllers.xu2023:make_law", (fake, False)))
+    assert _kernel_lines("ctrl_law", fake) is None      # an argument that is not importable

@@ -269,7 +269,6 @@ def deformation_update(pc, pst, t, tau_meas, tau_hat, w, phi):
         phi[4 + j] = c * hdd
 
 
-@functools.lru_cache(maxsize=None)
 def make_law(estimate_kernel, row: bool = False):
     """The compiled Xu law for one τ̂_h estimator kernel (cached, so the trial kernel is reused).
 
@@ -278,6 +277,11 @@ def make_law(estimate_kernel, row: bool = False):
     pc[O_EST]; its kernel is ``est(pc, N_PC, pst, off, t, trial, x, oz, out)``. Used for patients that differ
     per robot within one batch (a cohort's muscle patients: each robot's EMG-derived activations).
     """
+    return _make_law(estimate_kernel, bool(row))
+
+
+@functools.lru_cache(maxsize=None)
+def _make_law(estimate_kernel, row: bool):
     if row:
         @nb.njit(cache=False, inline="always")
         def xu_law_row(pc, pst, t, trial, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
@@ -285,15 +289,18 @@ def make_law(estimate_kernel, row: bool = False):
             estimate_kernel(pc, N_PC, pst, int(pc[O_EST]), t, trial, x, oz, th)
             _xu_law_body(pc, pst, t, x, r, tau_meas, d, u, sig, w, th)
 
-        return xu_law_row
+        law = xu_law_row
+    else:
+        @nb.njit(cache=False, inline="always")
+        def xu_law(pc, pst, t, trial, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
+            th = stack_array(2)
+            estimate_kernel(pst, int(pc[O_EST]), t, trial, x, oz, th)
+            _xu_law_body(pc, pst, t, x, r, tau_meas, d, u, sig, w, th)
 
-    @nb.njit(cache=False, inline="always")
-    def xu_law(pc, pst, t, trial, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w):
-        th = stack_array(2)
-        estimate_kernel(pst, int(pc[O_EST]), t, trial, x, oz, th)
-        _xu_law_body(pc, pst, t, x, r, tau_meas, d, u, sig, w, th)
-
-    return xu_law
+        law = xu_law
+    # how a generated loop module rebuilds this law, so its loop is cached on disk (aan.sim.kernel.FACTORY_ATTR)
+    law.__aan_factory__ = ("aan.controllers.xu2023:make_law", (estimate_kernel, bool(row)))
+    return law
 
 
 @nb.njit(cache=True, inline="always")
