@@ -104,12 +104,13 @@ def _xu_run(run, batch: int, workspace=None):
     return time.perf_counter() - t0
 
 
-def xu_benchmarks(*, batch: int = 64, repeats: int = 3) -> dict:
+def xu_benchmarks(*, batch: int = 1000, repeats: int = 3) -> dict:
     """Steps/s of the Xu closed loop: hip–knee robot + leg, 14 MyoLeg muscles evaluated twice per stage
     (the subject and the EMG estimate), deformation and gain adaptation on; 5 s gait cycles at 1 ms.
 
-    The batch is smaller than Han's: each robot's controller row carries the muscle tables (~2.6 MB).
-    """
+    The muscle tables are in the static block (one for the batch), so a batch of 1000 costs the per-robot rows
+    only. The single-robot rate includes the per-trial work in Python (Xu's adapter: the required torque over
+    the cycle, ~0.4 ms a trial)."""
     from .scenarios import get
 
     run, = get("xu2023/subject1").runs({"participation": "[0.5, 0.5]", "cycles": 1, "record_every": 10})
@@ -143,26 +144,29 @@ def startup_benchmarks(scenario: str = "cao2021/3.1") -> dict:
         show = min(wall(["show", scenario], env) for _ in range(2))
         cold = wall(["run", scenario, "--json"], env)
         warm = min(wall(["run", scenario, "--json"], env) for _ in range(2))
-    return {"startup_show_s": show, "startup_run_cold_s": cold, "startup_run_warm_s": warm,
-            "startup_warm_over_show": warm / show}
+    return {"show_s": show, "cold_start_s": cold, "warm_start_s": warm, "warm_start_over_show": warm / show}
 
 
-#: what ``aan bench`` says it takes (measured: 100–140 s on a 2-core machine with a cold numba cache,
-#: Cao ~40 s, solve_ivp ~1 s, Han ~35 s, Xu ~50 s)
-ESTIMATE = "about 2 minutes on 2 cores, plus ~10 s of start-up runs"
+#: what ``aan bench`` says it takes (measured on a 2-core machine with a warm loop cache: Cao ~25 s, solve_ivp
+#: ~1 s, Han ~25 s, Xu (batch 1000) ~60 s, start-up runs ~15 s; a cold cache adds ~60 s of compiling)
+ESTIMATE = "about 2 minutes on 2 cores (3 with a cold compile cache)"
 
 
 def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu: bool = True,
-                   startup: bool = True, progress=None) -> dict:
+                   startup: bool = True, progress=None, xu_batch: int = 1000) -> dict:
     """Return single- and batch-robot step rates and the speed-up over solve_ivp.
 
     ``progress(stage, seconds)`` is called after each stage ("Cao", "solve_ivp", "Han", "Xu") with its wall time.
 
-    ``batch`` robots (1 to :data:`MAX_BATCH`) in the batched measurements; checked before anything compiles.
+    ``batch`` robots (1 to :data:`MAX_BATCH`) in the batched Cao and Han measurements, ``xu_batch`` in Xu's;
+    checked before anything compiles. Keys (issue 12): ``single_steps_per_s``, ``batch_steps_per_s``,
+    ``han_single_steps_per_s``, ``han_batch_steps_per_s``, ``xu_single_steps_per_s``, ``xu_batch_steps_per_s``
+    with ``xu_batch_size``, ``warm_start_s`` and ``cold_start_s`` (whole processes, :func:`startup_benchmarks`).
     The Xu loop needs the muscle tables (the ``musculo`` extra or a cache file): without them it is left out
     and ``xu_skipped`` says why, before anything compiles.
     """
     batch = check_batch(batch)
+    xu_batch = check_batch(xu_batch)
     xu_skipped = None
     if xu:
         from .musculo import load_geometry
@@ -205,7 +209,7 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
         done("Han", t0)
     if xu:
         t0 = time.perf_counter()
-        out |= xu_benchmarks(repeats=repeats)
+        out |= xu_benchmarks(batch=xu_batch, repeats=repeats)
         done("Xu", t0)
     elif xu_skipped is not None:
         out["xu_skipped"] = xu_skipped

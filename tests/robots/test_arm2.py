@@ -177,3 +177,33 @@ def test_params_reject_bad_values_naming_the_field(bad):
     name = next(iter(bad))
     with pytest.raises(ValueError, match=rf"^{name}\b"):
         Arm2Params(**bad)
+
+
+@pytest.mark.parametrize("robot_name", ["arm2", "sea"])
+def test_fused_dynamics_and_kinematics_equal_the_two_kernels(robot_name):
+    """The fused kernel (one set of trig for both) against ``dynamics`` + ``planar_kinematics`` at the state:
+    M, C, G bit for bit (the same arithmetic), the end point and Jacobian to a few ulp (sin/cos(q1 + q2) by
+    the angle-sum identities), over random states of several turns; and against the robot's numpy
+    forward kinematics and Jacobian (the independent formulas)."""
+    from aan.robots import SEAArm2
+    from aan.sim.layout import D_KIN, K_J11, K_J12, K_J21, K_J22, K_PX, K_PY, N_DYN
+
+    robot = Arm2() if robot_name == "arm2" else SEAArm2()
+    p = robot.packed()
+    rng = np.random.default_rng(5)
+    for _ in range(500):
+        x = np.zeros(robot.nx)
+        x[:4] = rng.uniform(-8.0, 8.0, 4)
+        fused = np.full(N_DYN, np.nan)
+        plain = np.full(N_DYN, np.nan)
+        robot.dynamics_kinematics_kernel(p, x, fused)
+        robot.dynamics_kernel(p, x, plain)
+        robot.kinematics_kernel(p, x[0], x[1], plain, D_KIN)
+        assert np.array_equal(fused[:N_MCG], plain[:N_MCG])
+        k = slice(D_KIN, D_KIN + 6)
+        np.testing.assert_allclose(fused[k], plain[k], rtol=0, atol=8 * np.finfo(float).eps * 2.0)
+        pos = robot.forward_kinematics(x[:2])
+        jac = robot.jacobian(x[:2])
+        np.testing.assert_allclose(fused[[D_KIN + K_PX, D_KIN + K_PY]], np.ravel(pos)[-2:], atol=1e-14)
+        np.testing.assert_allclose(fused[[D_KIN + K_J11, D_KIN + K_J12, D_KIN + K_J21, D_KIN + K_J22]],
+                                   jac.ravel(), atol=1e-14)

@@ -38,7 +38,6 @@ from dataclasses import dataclass, field
 
 import numba as nb
 import numpy as np
-import scipy.linalg
 
 from .._validate import matrix, spd
 from ..sim.layout import D_C11, D_C12, D_C21, D_C22, D_F1, D_F2, D_G1, D_G2, D_M11, D_M12, D_M22, Layout
@@ -95,6 +94,8 @@ class MomentumObserver:
 
     def riccati(self) -> np.ndarray:
         """P of eq. (23), by ``scipy.linalg.solve_continuous_are`` on the dual (filter) problem."""
+        import scipy.linalg  # on use: importing scipy.linalg costs ~0.15 s of every process's start-up
+
         Ae, Ce, Qe = self.augmented()
         return scipy.linalg.solve_continuous_are(Ae.T, Ce.T, Qe, self.R_e)
 

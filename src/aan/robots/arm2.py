@@ -30,7 +30,8 @@ import numpy as np
 
 from .._validate import nonnegative, positive
 from ..sim.components import Robot
-from ..sim.layout import D_C11, D_C12, D_C21, D_C22, D_G1, D_G2, D_M11, D_M12, D_M22, K_J11, K_J12, K_J21, K_J22, K_PX, K_PY
+from ..sim.layout import (D_C11, D_C12, D_C21, D_C22, D_G1, D_G2, D_KIN, D_M11, D_M12, D_M22, K_J11, K_J12, K_J21,
+                          K_J22, K_PX, K_PY)
 from ..sim.safety import WorkspaceLimits
 
 # Packed parameter vector layout (derived constants, so the kernels do no redundant work).
@@ -96,12 +97,8 @@ N_MCG = D_G2 + 1
 
 
 @nb.njit(cache=True, inline="always")
-def mcg(p, q1, q2, v1, v2, out):
-    """M(q), C(q, q̇), G(q) of the arm, packed into ``out`` (length 9)."""
-    c1 = np.cos(q1)
-    s1 = np.sin(q1)
-    c2 = np.cos(q2)
-    s2 = np.sin(q2)
+def _mcg_trig(p, s1, c1, s2, c2, v1, v2, out):
+    """M, C, G from sin/cos of q1 and q2; returns sin(q1 + q2) = s1 c2 + c1 s2 (the gravity's, reused)."""
     a2 = p[P_A2]
     out[D_M11] = p[P_A1] + 2.0 * a2 * c2
     out[D_M12] = p[P_A3] + a2 * c2
@@ -114,24 +111,56 @@ def mcg(p, q1, q2, v1, v2, out):
     s12 = s1 * c2 + c1 * s2  # sin(q1 + q2): two sincos per evaluation instead of four trig calls
     out[D_G1] = p[P_B1] * s1 + p[P_B2] * s12
     out[D_G2] = p[P_B2] * s12
+    return s12
 
 
 @nb.njit(cache=True, inline="always")
-def planar_kinematics(p, q1, q2, out, o):
-    """End point [m] and Jacobian [m/rad] of the two links at (q1, q2), angles from the downward
-    vertical (:meth:`Arm2.forward_kinematics`), into out[o:] in the layout aan.sim.layout.KIN."""
+def mcg(p, q1, q2, v1, v2, out):
+    """M(q), C(q, q̇), G(q) of the arm, packed into ``out`` (length 9)."""
+    c1 = np.cos(q1)
+    s1 = np.sin(q1)
+    c2 = np.cos(q2)
+    s2 = np.sin(q2)
+    _mcg_trig(p, s1, c1, s2, c2, v1, v2, out)
+
+
+@nb.njit(cache=True, inline="always")
+def _kin_trig(p, s1, c1, s12, c12, out, o):
     l1 = p[P_L1]
     l2 = p[P_L2]
-    s1 = math.sin(q1)
-    c1 = math.cos(q1)
-    s12 = math.sin(q1 + q2)
-    c12 = math.cos(q1 + q2)
     out[o + K_PX] = l1 * s1 + l2 * s12
     out[o + K_PY] = -l1 * c1 - l2 * c12
     out[o + K_J11] = l1 * c1 + l2 * c12
     out[o + K_J12] = l2 * c12
     out[o + K_J21] = l1 * s1 + l2 * s12
     out[o + K_J22] = l2 * s12
+
+
+@nb.njit(cache=True, inline="always")
+def planar_kinematics(p, q1, q2, out, o):
+    """End point [m] and Jacobian [m/rad] of the two links at (q1, q2), angles from the downward
+    vertical (:meth:`Arm2.forward_kinematics`), into out[o:] in the layout aan.sim.layout.KIN."""
+    s1 = math.sin(q1)
+    c1 = math.cos(q1)
+    s12 = math.sin(q1 + q2)
+    c12 = math.cos(q1 + q2)
+    _kin_trig(p, s1, c1, s12, c12, out, o)
+
+
+@nb.njit(cache=True, inline="always")
+def dynamics_kinematics(p, x, d):
+    """:func:`dynamics` and :func:`planar_kinematics` at the state into d[D_KIN:] from one pair of sincos
+    (Han 2023's law needs both every stage): sin/cos(q1 + q2) by the angle-sum identities, so the end point
+    and Jacobian equal :func:`planar_kinematics`'s to rounding (a few ulp), not bit for bit."""
+    q1 = x[0]
+    q2 = x[1]
+    c1 = np.cos(q1)
+    s1 = np.sin(q1)
+    c2 = np.cos(q2)
+    s2 = np.sin(q2)
+    s12 = _mcg_trig(p, s1, c1, s2, c2, x[2], x[3], d)
+    c12 = c1 * c2 - s1 * s2
+    _kin_trig(p, s1, c1, s12, c12, d, D_KIN)
 
 
 @nb.njit(cache=True, inline="always")
@@ -206,6 +235,11 @@ class Arm2(Robot):
     def kinematics_kernel(self):
         """:func:`planar_kinematics` (end point and Jacobian, angles from the downward vertical)."""
         return planar_kinematics
+
+    @property
+    def dynamics_kinematics_kernel(self):
+        """:func:`dynamics_kinematics`: the dynamics and the kinematics at the state from one set of trig."""
+        return dynamics_kinematics
 
     #: entries of ``packed()`` that the dynamics kernel reads (a controller model has these)
     n_model_params = N_PARAMS

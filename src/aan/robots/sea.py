@@ -59,7 +59,7 @@ from .._validate import choice, nonnegative, positive
 from ..sim.safety import WorkspaceLimits
 from ..sim.components import Robot
 from ..sim.layout import D_C11, D_C12, D_C21, D_C22, D_G1, D_G2, D_M11, D_M12, D_M22
-from .arm2 import N_MCG, N_PARAMS, Arm2, Arm2Params, mcg, planar_kinematics
+from .arm2 import N_MCG, N_PARAMS, Arm2, Arm2Params, dynamics_kinematics, mcg, planar_kinematics
 
 #: Han 2023 Table I links; no inertias or centres of mass are given, so the links are
 #: taken as uniform rods (lc = l/2, I = m l²/12) in a horizontal plane (g = 0).
@@ -228,6 +228,11 @@ class SEAArm2(Robot):
     def kinematics_kernel(self):
         """The links' :func:`aan.robots.arm2.planar_kinematics`."""
         return planar_kinematics
+
+    @property
+    def dynamics_kinematics_kernel(self):
+        """The links' :func:`aan.robots.arm2.dynamics_kinematics` (:func:`sea_dynamics` is the links' M, C, G)."""
+        return dynamics_kinematics
 
     @property
     def signals_kernel(self):

@@ -13,7 +13,7 @@ arithmetic, so a lockstep run reproduces ``simulate(control="zoh")``:
   then the patient's torque at the new grid point (what the interaction-torque sensor reads).
 
 Free names: kernels ``dynamics``, ``plant_deriv``, ``patient_torque``, ``reference``, ``ctrl_law``,
-``ctrl_zdot``, ``kinematics``; constants ``nxp``, ``n_dof``, ``nz``, ``nu``, ``has_kin``, ``has_z``, ``n_ref``,
+``ctrl_zdot``, ``kinematics``, ``dynamics_kin``; constants ``nxp``, ``n_dof``, ``nz``, ``nu``, ``has_kin``, ``has_dk``, ``has_z``, ``n_ref``,
 ``n_th``, ``n_kk`` (4·nxp); ``CACHE``.
 """
 # flake8: noqa  (free names are bound by the builder)
@@ -34,10 +34,15 @@ def control_law(xc, t, trial, pm, pref, pc, pst, tau_meas, pprev, dm, r, u, cs, 
     xc = [sensed plant state (nxp) | controller states (nz)]; dm (N_DYN) receives the model's dynamics at xc
     (kept for ``observer_update``); its friction fields must be zeroed once by the caller.
     """
-    dynamics(pm, xc, dm)
+    if has_dk:
+        # the robot's fused kernel: dynamics and the kinematics at the state from one set of trig (as the loop)
+        dynamics_kin(pm, xc, dm)
+    else:
+        dynamics(pm, xc, dm)
     reference(pref, t, r)
     if has_kin:
-        kinematics(pm, xc[0], xc[1], dm, D_KIN)
+        if not has_dk:
+            kinematics(pm, xc[0], xc[1], dm, D_KIN)
         kinematics(pm, r[0], r[1], dm, D_KIN_REF)
     ctrl_law(pc, pst, t, trial, xc, nxp, r, tau_meas, pprev, dm, u, cs, pout, w)
 

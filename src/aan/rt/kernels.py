@@ -13,7 +13,7 @@ import functools
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..sim.kernel import _cached_loop_module, kin_none
+from ..sim.kernel import _cached_loop_module, dynamics_kin_none, kin_none
 
 _STEPS_FILE = str(Path(__file__).with_name("_steps.py"))
 
@@ -51,10 +51,12 @@ class DeviceSteps:
 
 
 @functools.lru_cache(maxsize=None)
-def _controller_steps(dynamics, reference, law, zdot, kinematics, nxp, n_dof, nz, nu):
-    kernels = dict(dynamics=dynamics, reference=reference, ctrl_law=law, ctrl_zdot=zdot, kinematics=kinematics)
-    config = dict(nxp=nxp, n_dof=n_dof, nz=nz, nu=nu, has_kin=kinematics is not kin_none, has_z=nz > 0,
-                  n_ref=3 * n_dof)
+def _controller_steps(dynamics, reference, law, zdot, kinematics, nxp, n_dof, nz, nu, dynamics_kin=dynamics_kin_none):
+    has_kin = kinematics is not kin_none
+    kernels = dict(dynamics=dynamics, reference=reference, ctrl_law=law, ctrl_zdot=zdot, kinematics=kinematics,
+                   dynamics_kin=dynamics_kin)
+    config = dict(nxp=nxp, n_dof=n_dof, nz=nz, nu=nu, has_kin=has_kin,
+                  has_dk=has_kin and dynamics_kin is not dynamics_kin_none, has_z=nz > 0, n_ref=3 * n_dof)
     g = _compose(kernels, config, "aan_rtctl")
     return ControllerSteps(g["control_law"], g["observer_update"])
 
@@ -71,8 +73,9 @@ def controller_steps(robot, reference, controller) -> ControllerSteps:
     """The controller side's compiled steps for ``controller`` with a model of ``robot`` following ``reference``."""
     law, zdot = controller.kernels
     kin = robot.kinematics_kernel if "kinematics" in controller.needs else kin_none
+    dk = robot.dynamics_kinematics_kernel if kin is not kin_none else None
     return _controller_steps(robot.dynamics_kernel, reference.kernel, law, zdot, kin, robot.nx, robot.n_dof,
-                             controller.nz, controller.nu)
+                             controller.nz, controller.nu, dynamics_kin_none if dk is None else dk)
 
 
 def device_steps(robot, patient, reference) -> DeviceSteps:

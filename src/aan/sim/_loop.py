@@ -5,9 +5,9 @@ disk by numba, see :mod:`aan.sim.kernel`) or is executed in a namespace that bin
 free name is a compile-time constant or a component kernel given by the builder:
 
 * kernels: ``dynamics``, ``plant_deriv``, ``patient_torque``, ``reference``, ``ctrl_law``, ``ctrl_zdot``,
-  ``kinematics``, ``plant_signals``;
+  ``kinematics``, ``plant_signals``, ``dynamics_kin``;
 * sizes and switches: ``nx``, ``nxp``, ``n_dof``, ``nz``, ``nu``, ``ncs``, ``nprof``, ``nps``, ``nhs``, ``zoh``,
-  ``task``, ``has_kin``, ``n_w``, ``o_th``, ``o_u``, ``o_cs``, ``o_ps``, ``o_hs``, ``o_ts``, ``ns``, ``has_ps``,
+  ``task``, ``has_kin``, ``has_dk``, ``n_w``, ``o_th``, ``o_u``, ``o_cs``, ``o_ps``, ``o_hs``, ``o_ts``, ``ns``, ``has_ps``,
   ``n_th``, ``n_psig``, ``has_prof``, ``has_z``, ``n_ref``, ``n_cs``, ``n_pf``, ``n_kk``, ``n_acc``;
 * ``CACHE`` (numba's on-disk cache for a generated module) and ``PARALLEL`` (``prange`` over the batch).
 """
@@ -24,7 +24,7 @@ from aan.sim.safety import (C_SENSOR_HOLD, C_STOPPED, hold_command, inside_works
 from aan.sim.kernel import STATUS_DIVERGED, STATUS_OK, STATUS_OUT_OF_WORKSPACE, fill
 
 @nb.njit(cache=CACHE, inline="always")
-def evaluate(t, trial, xs, pprev, pp, pm, shared, ph, pref, pc, pst, ps, u_last, budget, do_ctrl,
+def evaluate(t, trial, xs, pprev, pp, pm, shared, ph, pref, pc, pst, ps, u_last, budget, do_ctrl, new_t,
              dx, u, cs, pout, w, dp, dm, r, th, counters):
     """One right-hand-side evaluation: patient, (controller + safety), plant, observer.
 
@@ -32,18 +32,34 @@ def evaluate(t, trial, xs, pprev, pp, pm, shared, ph, pref, pc, pst, ps, u_last,
     heap arrays are made here: in numba each such temporary costs an atomic
     reference-count pair per use, which once dominated the step. When the
     controller's model is the plant (``shared``), ``dp`` serves both.
+    ``new_t`` is False at RK4 stage 2, whose time is stage 1's: the reference r and its kinematics
+    (d[D_KIN_REF:], written by nothing else) are still stage 1's and are not evaluated again.
+    Where the law runs and the robot has a fused kernel (``has_dk``), it gives the dynamics and the
+    kinematics at the state from one set of trig.
     """
-    dynamics(pp, xs, dp)
+    fused = has_dk and do_ctrl
+    if fused and shared:
+        dynamics_kin(pp, xs, dp)
+    else:
+        dynamics(pp, xs, dp)
     if not shared:
-        dynamics(pm, xs, dm)
-    reference(pref, t, r)
+        if fused:
+            dynamics_kin(pm, xs, dm)
+        else:
+            dynamics(pm, xs, dm)
+    if new_t:
+        reference(pref, t, r)
     if has_kin and do_ctrl:
         if shared:
-            kinematics(pp, xs[0], xs[1], dp, D_KIN)
-            kinematics(pp, r[0], r[1], dp, D_KIN_REF)
+            if not has_dk:
+                kinematics(pp, xs[0], xs[1], dp, D_KIN)
+            if new_t:
+                kinematics(pp, r[0], r[1], dp, D_KIN_REF)
         else:
-            kinematics(pm, xs[0], xs[1], dm, D_KIN)
-            kinematics(pm, r[0], r[1], dm, D_KIN_REF)
+            if not has_dk:
+                kinematics(pm, xs[0], xs[1], dm, D_KIN)
+            if new_t:
+                kinematics(pm, r[0], r[1], dm, D_KIN_REF)
     patient_torque(ph, t, trial, xs, r, th)
     if do_ctrl:
         if counters[C_STOPPED] == 0:
@@ -159,7 +175,7 @@ def run_trial(x0, pp, pm, shared, ph, pref, pc, pst, ps, pw, prev, prev_step, cu
                     ts = t + h
                     budget = h
                 evaluate(ts, fk, xs, pprev, ppb, pmb, shb, phb, prefb, pcb, pst, psb, u_last, budget,
-                         do_ctrl, dx, u, cs, pout, w, dp, dm, r, th, cnt)
+                         do_ctrl, st != 2, dx, u, cs, pout, w, dp, dm, r, th, cnt)
                 o = st * nx
                 for j in range(nx):
                     kk[o + j] = dx[j]

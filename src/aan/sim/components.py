@@ -78,6 +78,14 @@ class Robot(ABC):
         raise ConfigError(f"{type(self).__name__} offers no planar kinematics")
 
     @property
+    def dynamics_kinematics_kernel(self):
+        """Optional ``dk(p, x, d)``: :attr:`dynamics_kernel` and :attr:`kinematics_kernel` at the state (into
+        ``d[D_KIN:]``) in one kernel that shares their trigonometry; None (the default) when the robot has none.
+        The engine uses it at the stages where a controller needing ``"kinematics"`` runs; it must equal the
+        two kernels to rounding (tests/robots: a few ulp)."""
+        return None
+
+    @property
     def signals_kernel(self):
         """``signals(p, x, u, d, out)`` writing :attr:`signal_names` (robots that report any)."""
         raise ConfigError(f"{type(self).__name__} reports no signals")

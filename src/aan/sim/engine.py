@@ -19,7 +19,7 @@ import numpy as np
 from .._validate import ConfigError, choice, positive
 from ..provenance import provenance
 from .components import Controller, Patient, Reference, TrialSummary, check_compatible, static_block
-from .kernel import build_trial_kernel, kin_none, plant_signals_none, task_signal_names
+from .kernel import build_trial_kernel, dynamics_kin_none, kin_none, plant_signals_none, task_signal_names
 from .result import SimulationResult
 from .safety import C_STOPPED, COUNTER_NAMES, N_COUNTERS, SafetyConfig
 
@@ -206,13 +206,14 @@ def trial_kernel(robot, patient: Patient, reference: Reference, controller: Cont
     :func:`aan.sim.kernel.build_trial_kernel`; cached per combination for the process)."""
     law, zdot = controller.kernels
     kin = robot.kinematics_kernel if "kinematics" in controller.needs else kin_none
+    dk = robot.dynamics_kinematics_kernel if kin is not kin_none else None
     nps = len(robot.signal_names)
     return build_trial_kernel(robot.dynamics_kernel, robot.kernel, patient.kernel, reference.kernel, law, zdot,
                               robot.nx, robot.n_dof, controller.nz, controller.nu, len(controller.signal_names),
                               controller.n_profile, bool(zoh), kinematics=kin, n_scratch=controller.scratch.size,
                               plant_signals=robot.signals_kernel if nps else plant_signals_none, nps=nps,
                               nhs=len(getattr(patient, "signal_names", ())), task=bool(task),
-                              parallel=bool(parallel))
+                              parallel=bool(parallel), dynamics_kin=dynamics_kin_none if dk is None else dk)
 
 
 def signal_names(robot, patient: Patient, controller: Controller, *, task: bool = False) -> tuple[str, ...]:

@@ -85,6 +85,11 @@ def kin_none(p, q1, q2, d, o):
 
 
 @nb.njit(cache=True, inline="always")
+def dynamics_kin_none(p, x, d):
+    """The fused dynamics + state-kinematics kernel of a robot that has none (never called)."""
+
+
+@nb.njit(cache=True, inline="always")
 def plant_signals_none(p, x, u, d, out):
     """The signal kernel of a robot that records nothing beyond its state (never called)."""
 
@@ -224,14 +229,18 @@ def _cached_loop_module(kernels: dict, config: dict, parallel: bool, source: str
 def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_law, ctrl_zdot,
                        nxp: int, n_dof: int, nz: int, nu: int, ncs: int, nprof: int, zoh: bool,
                        parallel: bool = True, kinematics=kin_none, n_scratch: int = 1,
-                       plant_signals=plant_signals_none, nps: int = 0, nhs: int = 0, task: bool = False):
+                       plant_signals=plant_signals_none, nps: int = 0, nhs: int = 0, task: bool = False,
+                       dynamics_kin=dynamics_kin_none):
     """Compose and compile the trial loop for one combination of component kernels.
 
     Parameters are compile-time constants of the loop; the numeric parameters of
     every component are runtime arrays, so changing a value never recompiles.
+    ``dynamics_kin`` (a robot's :attr:`~aan.sim.components.Robot.dynamics_kinematics_kernel`) replaces the
+    dynamics and the kinematics at the state where the law runs, when the loop has kinematics.
     """
     nx = nxp + nz
     has_kin = kinematics is not kin_none
+    has_dk = has_kin and dynamics_kin is not dynamics_kin_none
     n_w = max(int(n_scratch), 1)
     # signal layout: [x_plant (nxp) | tau_h (n_dof) | u (nu) | controller signals (ncs) | plant signals (nps)
     #                 | patient signals (nhs) | task signals (n_dof + 7, if task)]
@@ -256,11 +265,12 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
     n_acc = 2 * ns
 
     config = dict(nx=nx, nxp=nxp, n_dof=n_dof, nz=nz, nu=nu, ncs=ncs, nprof=nprof, nps=nps, nhs=nhs,
-                  zoh=bool(zoh), task=bool(task), has_kin=has_kin, n_w=n_w, o_th=o_th, o_u=o_u, o_cs=o_cs,
+                  zoh=bool(zoh), task=bool(task), has_kin=has_kin, has_dk=has_dk, n_w=n_w, o_th=o_th, o_u=o_u, o_cs=o_cs,
                   o_ps=o_ps, o_hs=o_hs, o_ts=o_ts, ns=ns, has_ps=has_ps, n_th=n_th, n_psig=n_psig,
                   has_prof=has_prof, has_z=has_z, n_ref=n_ref, n_cs=n_cs, n_pf=n_pf, n_kk=n_kk, n_acc=n_acc)
     kernels = dict(dynamics=dynamics, plant_deriv=plant_deriv, patient_torque=patient_torque, reference=reference,
-                   ctrl_law=ctrl_law, ctrl_zdot=ctrl_zdot, kinematics=kinematics, plant_signals=plant_signals)
+                   ctrl_law=ctrl_law, ctrl_zdot=ctrl_zdot, kinematics=kinematics, plant_signals=plant_signals,
+                   dynamics_kin=dynamics_kin)
     module = _cached_loop_module(kernels, config, bool(parallel))
     if module is not None:
         return module.run_trial, ns
