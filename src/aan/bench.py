@@ -39,10 +39,11 @@ def check_batch(batch) -> int:
     return count("batch", batch, 1, MAX_BATCH)
 
 
-def _run(batch: int, trials: int, period: float, dt: float = 1e-3, workspace=None):
+def _run(batch: int, trials: int, period: float, dt: float = 1e-3, workspace=None, fastmath: bool = False):
     tau = np.tile([10.0, 0.0], (batch, 1))
     # the parallel loop (a short single-robot run would get the serial one under parallel="auto")
-    opts = SimOptions(dt=dt, trial_period=period, trials=trials, record_every=0, record_trials="none", parallel=True)
+    opts = SimOptions(dt=dt, trial_period=period, trials=trials, record_every=0, record_trials="none", parallel=True,
+                      fastmath=fastmath)
     t0 = time.perf_counter()
     simulate(Arm2(), ConstantTorque(tau), Setpoint([1.0, 0.0]), CaoController(factor=FixedFactor(0.4)),
              q0=Q0, qd0=QD0, options=opts, safety=SAFETY, workspace=workspace)
@@ -189,6 +190,13 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
     ws = Workspace()  # a cohort sweep reuses its profile buffers: measure that, warm
     _run(batch, 1, 10.0, workspace=ws)
     batched = max(batch_steps / _run(batch, 4, 10.0, workspace=ws) for _ in range(repeats))
+    # the fast build (SimOptions(fastmath=True)) against this strict one, interleaved, same workspace
+    _run(batch, 1, 0.01, fastmath=True)  # compile
+    strict_fm, fast_fm = [], []
+    for _ in range(repeats):
+        strict_fm.append(batch_steps / _run(batch, 4, 10.0, workspace=ws))
+        fast_fm.append(batch_steps / _run(batch, 4, 10.0, workspace=ws, fastmath=True))
+    batched = max(batched, *strict_fm)
     done("Cao", t0)
     t0 = time.perf_counter()
     ivp = solve_ivp_rate()
@@ -198,6 +206,8 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
         "batch_steps_per_s": batched,
         "batch_size": batch,
         "batch_steps_per_s_cold": cold,
+        "batch_steps_per_s_fastmath": max(fast_fm),
+        "fastmath_over_strict": max(fast_fm) / max(strict_fm),
         "solve_ivp_steps_per_s": ivp,
         "speedup_vs_solve_ivp": min(single, batched) / ivp,
         "speedup_single_vs_solve_ivp": single / ivp,

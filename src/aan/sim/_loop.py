@@ -9,7 +9,8 @@ free name is a compile-time constant or a component kernel given by the builder:
 * sizes and switches: ``nx``, ``nxp``, ``n_dof``, ``nz``, ``nu``, ``ncs``, ``nprof``, ``nps``, ``nhs``, ``zoh``,
   ``task``, ``has_kin``, ``has_dk``, ``n_w``, ``o_th``, ``o_u``, ``o_cs``, ``o_ps``, ``o_hs``, ``o_ts``, ``ns``, ``has_ps``,
   ``n_th``, ``n_psig``, ``has_prof``, ``has_z``, ``n_ref``, ``n_cs``, ``n_pf``, ``n_kk``, ``n_acc``;
-* ``CACHE`` (numba's on-disk cache for a generated module) and ``PARALLEL`` (``prange`` over the batch).
+* ``CACHE`` (numba's on-disk cache for a generated module), ``PARALLEL`` (``prange`` over the batch) and
+  ``FASTMATH`` (a tuple of LLVM fast-math flags, empty for the strict build).
 """
 # flake8: noqa  (free names are bound by the builder)
 
@@ -23,7 +24,9 @@ from aan.sim.safety import (C_SENSOR_HOLD, C_STOPPED, hold_command, inside_works
                             stop_command, stop_on_fault)
 from aan.sim.kernel import STATUS_DIVERGED, STATUS_OK, STATUS_OUT_OF_WORKSPACE, fill
 
-@nb.njit(cache=CACHE, inline="always")
+_FM = set(FASTMATH) if FASTMATH else False
+
+@nb.njit(cache=CACHE, inline="always", fastmath=_FM)
 def evaluate(t, trial, xs, pprev, pp, pm, shared, ph, pref, pc, pst, ps, u_last, budget, do_ctrl, new_t,
              dx, u, cs, pout, w, dp, dm, r, th, counters):
     """One right-hand-side evaluation: patient, (controller + safety), plant, observer.
@@ -80,7 +83,7 @@ def evaluate(t, trial, xs, pprev, pp, pm, shared, ph, pref, pc, pst, ps, u_last,
     if has_z and not zoh:
         ctrl_zdot(pc, pst, xs, nxp, u, dp if shared else dm, dx, w)
 
-@nb.njit(cache=CACHE, inline="always")
+@nb.njit(cache=CACHE, inline="always", fastmath=_FM)
 def accumulate(k, rec_every, b, sig, acc, rec, do_rec):
     """Running sums (acc[:ns]) and sums of squares (acc[ns:]) on the stack; traces to ``rec``."""
     for j in range(ns):
@@ -92,7 +95,7 @@ def accumulate(k, rec_every, b, sig, acc, rec, do_rec):
         for j in range(ns):
             rec[b, i, j] = sig[j]
 
-@nb.njit(parallel=PARALLEL, cache=CACHE)
+@nb.njit(parallel=PARALLEL, cache=CACHE, fastmath=_FM)
 def run_trial(x0, pp, pm, shared, ph, pref, pc, pst, ps, pw, prev, prev_step, cur, trial, dt, n_steps, ctrl_every,
               rec_every, rec, sums, sumsq, final, counters, status, n_samples, x_end):
     B = x0.shape[0]

@@ -72,6 +72,13 @@ class SimOptions:
         (:func:`aan.sim.kernel.task_signal_names`: q − q_d, u·q̇, τ_h·q̇ and their positive
         parts, the running peak of ‖τ_h‖), as ``aan compare`` does. On whenever the patient
         needs them (``Patient.needs_task_signals``); off, the loop is the papers' as before.
+    fastmath : bool
+        Compile the loop (every kernel it inlines) with the floating-point relaxations
+        :data:`aan.sim.kernel.FASTMATH_FLAGS` (``contract``: fused multiply-add; ``nsz``: the sign of a zero;
+        ``arcp``: x/y as x·(1/y)), never the ones that assume finite values, so the divergence check still
+        sees NaN and inf. Default False: the strict reference build, which the papers' reproductions use.
+        The fast build differs from the strict one by rounding only: tests/sim/test_fastmath.py holds a cohort
+        of each paper's loop to 1e-9 relative of it; ``aan bench`` reports the speed ratio.
     """
 
     dt: float = field(default=1e-3, metadata={"unit": "s"})
@@ -84,6 +91,7 @@ class SimOptions:
     record_trials: object = "all"
     task_signals: bool = False
     parallel: object = "auto"
+    fastmath: bool = False
 
     def __post_init__(self):
         positive("dt", self.dt)
@@ -115,6 +123,8 @@ class SimOptions:
             raise ConfigError(f"parallel must be 'auto', True or False, got {self.parallel!r}")
         if not isinstance(self.task_signals, (bool, np.bool_)):
             raise ConfigError(f"task_signals must be True or False, got {self.task_signals!r}")
+        if not isinstance(self.fastmath, (bool, np.bool_)):
+            raise ConfigError(f"fastmath must be True or False, got {self.fastmath!r}")
         rt = self.record_trials
         if isinstance(rt, str):
             choice("record_trials", rt, ("all", "last", "none"))
@@ -201,7 +211,7 @@ def _broadcast(arrays: dict[str, np.ndarray]) -> int:
 
 
 def trial_kernel(robot, patient: Patient, reference: Reference, controller: Controller, *, zoh: bool = False,
-                 task: bool = False, parallel: bool = True):
+                 task: bool = False, parallel: bool = True, fastmath: bool = False):
     """The compiled trial loop of this combination of parts and its number of signals (see
     :func:`aan.sim.kernel.build_trial_kernel`; cached per combination for the process)."""
     law, zdot = controller.kernels
@@ -213,7 +223,8 @@ def trial_kernel(robot, patient: Patient, reference: Reference, controller: Cont
                               controller.n_profile, bool(zoh), kinematics=kin, n_scratch=controller.scratch.size,
                               plant_signals=robot.signals_kernel if nps else plant_signals_none, nps=nps,
                               nhs=len(getattr(patient, "signal_names", ())), task=bool(task),
-                              parallel=bool(parallel), dynamics_kin=dynamics_kin_none if dk is None else dk)
+                              parallel=bool(parallel), dynamics_kin=dynamics_kin_none if dk is None else dk,
+                              fastmath=bool(fastmath))
 
 
 def signal_names(robot, patient: Patient, controller: Controller, *, task: bool = False) -> tuple[str, ...]:
@@ -296,7 +307,7 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
     else:
         parallel = bool(options.parallel)
     run_trial, ns = trial_kernel(robot, patient, reference, controller, zoh=options.control == "zoh", task=task,
-                                 parallel=parallel)
+                                 parallel=parallel, fastmath=options.fastmath)
     assert len(names) == ns
 
     N = options.steps_per_trial

@@ -61,6 +61,11 @@ STATUS_DIVERGED = 1
 STATUS_OUT_OF_WORKSPACE = 2
 
 
+#: the floating-point relaxations of ``SimOptions(fastmath=True)``: fused multiply-add, no signed zeros, x/y as
+#: x·(1/y). Not ``nnan``/``ninf`` (they would let LLVM drop the loop's finiteness checks) nor ``reassoc``.
+FASTMATH_FLAGS = ("arcp", "contract", "nsz")
+
+
 def task_signal_names(n_dof: int) -> tuple[str, ...]:
     """Names of the task signals of an ``n_dof`` loop: ``task_e{j}`` = q_j − q_d,j [rad], ``task_p_robot`` =
     u·q̇ [W], ``task_p_human`` = τ_h·q̇ [W], ``task_p_robot_pos``/``task_p_human_pos`` their positive parts [W]
@@ -230,13 +235,14 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
                        nxp: int, n_dof: int, nz: int, nu: int, ncs: int, nprof: int, zoh: bool,
                        parallel: bool = True, kinematics=kin_none, n_scratch: int = 1,
                        plant_signals=plant_signals_none, nps: int = 0, nhs: int = 0, task: bool = False,
-                       dynamics_kin=dynamics_kin_none):
+                       dynamics_kin=dynamics_kin_none, fastmath: bool = False):
     """Compose and compile the trial loop for one combination of component kernels.
 
     Parameters are compile-time constants of the loop; the numeric parameters of
     every component are runtime arrays, so changing a value never recompiles.
     ``dynamics_kin`` (a robot's :attr:`~aan.sim.components.Robot.dynamics_kinematics_kernel`) replaces the
     dynamics and the kinematics at the state where the law runs, when the loop has kinematics.
+    ``fastmath``: compile with :data:`FASTMATH_FLAGS` (a separate generated module; the default is strict).
     """
     nx = nxp + nz
     has_kin = kinematics is not kin_none
@@ -267,7 +273,8 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
     config = dict(nx=nx, nxp=nxp, n_dof=n_dof, nz=nz, nu=nu, ncs=ncs, nprof=nprof, nps=nps, nhs=nhs,
                   zoh=bool(zoh), task=bool(task), has_kin=has_kin, has_dk=has_dk, n_w=n_w, o_th=o_th, o_u=o_u, o_cs=o_cs,
                   o_ps=o_ps, o_hs=o_hs, o_ts=o_ts, ns=ns, has_ps=has_ps, n_th=n_th, n_psig=n_psig,
-                  has_prof=has_prof, has_z=has_z, n_ref=n_ref, n_cs=n_cs, n_pf=n_pf, n_kk=n_kk, n_acc=n_acc)
+                  has_prof=has_prof, has_z=has_z, n_ref=n_ref, n_cs=n_cs, n_pf=n_pf, n_kk=n_kk, n_acc=n_acc,
+                  FASTMATH=FASTMATH_FLAGS if fastmath else ())
     kernels = dict(dynamics=dynamics, plant_deriv=plant_deriv, patient_torque=patient_torque, reference=reference,
                    ctrl_law=ctrl_law, ctrl_zdot=ctrl_zdot, kinematics=kinematics, plant_signals=plant_signals,
                    dynamics_kin=dynamics_kin)
