@@ -148,3 +148,27 @@ def test_table1_full_orderings_as_reported():
     assert wins(d, "dsj")[0] and wins(d, "epud") == [True, True]
     assert d["admittance"]["dsj"][1] < d["proposed"]["dsj"][1] < 1.02 * d["admittance"]["dsj"][1]
     assert wins(d, "rmse") == [False, False]
+
+
+def test_control_setting_reaches_the_loop_and_is_checked():
+    from aan._validate import ConfigError
+
+    sc = get("xu2023/subject1")
+    assert sc.runs({"participation": "[0.5]", "cycles": 1})[0].options.control == "continuous"
+    assert sc.runs({"participation": "[0.5]", "cycles": 1, "control": "zoh"})[0].options.control == "zoh"
+    with pytest.raises(ConfigError, match="control"):
+        sc.runs({"control": "sampled"})
+
+
+@pytest.mark.slow  # one more Xu loop to compile (~30 s)
+def test_law_at_the_control_rate_tracks_as_the_continuous_law(subject1):
+    """control='zoh' (the law and its EMG estimate once per 1 ms step, held) against the continuous law: both
+    discretise the same closed loop, so at dt = 1 ms the per-task mean errors and EPUD agree to a few per cent
+    (a law held over the wrong interval, or an estimate never refreshed, would not); the deformation still acts."""
+    zoh = execute("xu2023/subject1", participation="[0.5, 0.5]", cycles=2, record_every=1, control="zoh")
+    (_, res_c, m_c), (_, res_z, m_z) = subject1[0], zoh[0]
+    assert not res_z.diverged.any()
+    for a, b in zip(m_c, m_z):
+        np.testing.assert_allclose(b["error_mean"], a["error_mean"], rtol=0.05)
+        np.testing.assert_allclose(b["epud"], a["epud"], rtol=0.05)
+    assert not np.array_equal(res_c.signal("tau_hat1", 0), res_z.signal("tau_hat1", 0))

@@ -47,7 +47,7 @@ def _runs_for(session, v: dict, methods, tag: str = ""):
     model = _model_of(session.plant, v["model_error"])
     T_task = v["cycles"] * v["period"]
     opts = SimOptions(dt=v["dt"], trial_period=T_task, trials=len(v["participation"]), reset=True,
-                      record_every=v["record_every"])
+                      record_every=v["record_every"], control=v["control"])
     q0, qd0, _ = session.reference.joint([0.0])
     meta = {"normalized_emg": joint_emg(session.norm_emg).tolist(),
             "calibration": {"A": session.estimator.A_, "alpha": session.estimator.alpha_,
@@ -137,6 +137,10 @@ def _settings(**overrides):
         "period": S(5.0, "s", "not given (slow rehabilitation gait)", "gait cycle period", lo=1.0, hi=20.0),
         "dt": S(1e-3, "s", "choice", "integration step", lo=1e-5, hi=1e-2),
         "record_every": S(5, "-", "choice", "record every n-th step", kind="int", lo=1),
+        "control": S("continuous", "-", "not given; 'continuous' (the law at every RK4 stage, as a Simulink model) "
+                     "reproduces the figures", "where the law and its EMG estimate run: 'continuous' or 'zoh' (once "
+                     "per dt from the sampled state, held over the step, as the device's controller would; ~1.3× "
+                     "faster: one estimate per step instead of four)", kind="str", choices=("continuous", "zoh")),
         "lam": S(5.0, "1/s", "not given (independent check)", "Λ of e = q̃̇ + Λq̃", lo=0.0, open_interval=True),
         "KD0": S(20.0, "N m s/rad", "not given; Fig. 7 starts near 20", "initial feedback gain", lo=0.0,
                  open_interval=True),
