@@ -31,6 +31,10 @@ ASSUMPTIONS = """\
   K_D barely moves); u is floored (the law divides by u_(i−1)), |ω| is clamped below 1 and K_D kept positive.
 - Deformation windows: the flexion and extension phase of each joint (four per gait cycle); a window
   straddling a task boundary is not deformed; the first window of each joint in a task has μ = 0.
+- The paper does not give its controller's rate. The law and its EMG estimate run at every RK4 stage, as in
+  a Simulink model (`control=continuous`, the figures here); `control=zoh` runs them once per 1 ms step from
+  the sampled state and holds the command, as the device's controller would (per-task errors and EPUD
+  within 5 %, `tests/scenarios/test_xu2023_scenarios.py`; ~1.3× faster).
 
 **Assumptions (Xu 2023 leaves these unstated).**
 
