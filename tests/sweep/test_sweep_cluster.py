@@ -128,6 +128,7 @@ def test_a_shard_failing_once_succeeds_on_its_retry(tmp_path, client):
     assert rec["status"] == "done" and rec["attempts"] == 2 and "attempt 1" in rec["errors"][0]
 
 
+@pytest.mark.slow  # ~22 s: the workers compile compare:cao's loop; CI keeps the plan's compare:cao shard tests
 def test_summary_of_a_cohort_study(tmp_path, client):
     plan = make_plan("compare:cao", grid={"gamma": ["0.01", "0.1"]}, sets={"trial_period": "0.3", "trials": "2"},
                      cohort=6, shard_size=3, seeds=[0, 1])
