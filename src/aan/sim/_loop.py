@@ -18,6 +18,7 @@ import math
 
 import numba as nb
 
+from aan.sim._pipeline import SimplifyCompiler
 from aan.sim._stack import stack_array
 from aan.sim.layout import D_F1, D_F2, D_G1, D_G2, D_KIN, D_KIN_REF, N_DYN
 from aan.sim.safety import (C_SENSOR_HOLD, C_STOPPED, hold_command, inside_workspace, limit_command, sensors_ok,
@@ -25,6 +26,8 @@ from aan.sim.safety import (C_SENSOR_HOLD, C_STOPPED, hold_command, inside_works
 from aan.sim.kernel import STATUS_DIVERGED, STATUS_OK, STATUS_OUT_OF_WORKSPACE, fill
 
 _FM = set(FASTMATH) if FASTMATH else False
+# the serial build copy-propagates the inlined kernels' IR first, as the parallel build's parfor pass does
+_PIPE = {} if PARALLEL else {"pipeline_class": SimplifyCompiler}
 
 @nb.njit(cache=CACHE, inline="always", fastmath=_FM)
 def evaluate(t, trial, xs, pprev, pp, pm, shared, ph, pref, pc, pst, ps, u_last, budget, do_ctrl, new_t,
@@ -40,15 +43,20 @@ def evaluate(t, trial, xs, pprev, pp, pm, shared, ph, pref, pc, pst, ps, u_last,
     Where the law runs and the robot has a fused kernel (``has_dk``), it gives the dynamics and the
     kinematics at the state from one set of trig.
     """
-    fused = has_dk and do_ctrl
-    if fused and shared:
-        dynamics_kin(pp, xs, dp)
+    if has_dk:
+        # (a compile-time constant: a robot without the fused kernel compiles only the branch below)
+        if do_ctrl and shared:
+            dynamics_kin(pp, xs, dp)
+        else:
+            dynamics(pp, xs, dp)
+        if not shared:
+            if do_ctrl:
+                dynamics_kin(pm, xs, dm)
+            else:
+                dynamics(pm, xs, dm)
     else:
         dynamics(pp, xs, dp)
-    if not shared:
-        if fused:
-            dynamics_kin(pm, xs, dm)
-        else:
+        if not shared:
             dynamics(pm, xs, dm)
     if new_t:
         reference(pref, t, r)
@@ -95,7 +103,7 @@ def accumulate(k, rec_every, b, sig, acc, rec, do_rec):
         for j in range(ns):
             rec[b, i, j] = sig[j]
 
-@nb.njit(parallel=PARALLEL, cache=CACHE, fastmath=_FM)
+@nb.njit(parallel=PARALLEL, cache=CACHE, fastmath=_FM, **_PIPE)
 def run_trial(x0, pp, pm, shared, ph, pref, pc, pst, ps, pw, prev, prev_step, cur, trial, dt, n_steps, ctrl_every,
               rec_every, rec, sums, sumsq, final, counters, status, n_samples, x_end):
     B = x0.shape[0]

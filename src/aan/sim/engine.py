@@ -26,7 +26,7 @@ from .safety import C_STOPPED, COUNTER_NAMES, N_COUNTERS, SafetyConfig
 
 #: ``SimOptions(parallel="auto")`` compiles the parallel loop for a batch of at least this many robots ...
 PARALLEL_MIN_BATCH = 16
-#: ... or a run of at least this many robot-steps (the serial loop's ~3x slower steps would cost >~ 2 s there)
+#: ... or a run of at least this many robot-steps (on 2 cores the parallel loop saves ~0.4 s there)
 PARALLEL_MIN_WORK = 5_000_000
 
 #: Upper bound on trial_period / dt (1e8 steps is ~3 min of one robot; a larger count is a typo in dt).
@@ -60,13 +60,14 @@ class SimOptions:
         Which trials' time series to keep. Per-trial summaries are always kept;
         memory for time series grows with trials only when asked for here.
     parallel : "auto", True or False
-        Spread the batch over threads (numba ``prange``). ``False`` compiles a serial loop, ~2.6× faster to
-        compile (3.4 s against 8.8 s for Cao's loop, cold cache) but ~3.3× slower per step (Cao, one robot:
-        1.9e6 against 6.2e6 steps/s, measured in one process). ``"auto"`` (default) takes the parallel loop
-        for a batch of at least :data:`PARALLEL_MIN_BATCH` robots or a run of at least
-        :data:`PARALLEL_MIN_WORK` robot-steps, where its speed pays for its compile, and the serial one for
-        small runs (a paper scenario's 4 × 10 s: 0.02 s slower, 5 s sooner). The numbers are the same either
-        way (robots are independent rows; tests/sim/test_batch.py checks bit equality).
+        Spread the batch over threads (numba ``prange``). ``False`` compiles a serial loop, ~2.3× faster to
+        compile (~6 s against ~14 s for Cao's loop, cold cache) and, for one robot, as fast per step
+        (5.6–6.2e6 steps/s for Cao: it copy-propagates the inlined kernels' IR as the parallel build's parfor
+        pass does, :mod:`aan.sim._pipeline`; before that it ran at 1.5e6). ``"auto"`` (default) takes the
+        parallel loop for a batch of at least :data:`PARALLEL_MIN_BATCH` robots or a run of at least
+        :data:`PARALLEL_MIN_WORK` robot-steps, where the second core pays for its compile, and the serial one
+        for small runs. The numbers are the same either way (robots are independent rows;
+        tests/sim/test_batch.py checks bit equality).
     task_signals : bool
         Also record the task signals, the same for every controller and robot
         (:func:`aan.sim.kernel.task_signal_names`: q − q_d, u·q̇, τ_h·q̇ and their positive
