@@ -39,11 +39,12 @@ def check_batch(batch) -> int:
     return count("batch", batch, 1, MAX_BATCH)
 
 
-def _run(batch: int, trials: int, period: float, dt: float = 1e-3, workspace=None, fastmath: bool = False):
+def _run(batch: int, trials: int, period: float, dt: float = 1e-3, workspace=None, fastmath: bool = False,
+         parallel: bool = True):
     tau = np.tile([10.0, 0.0], (batch, 1))
-    # the parallel loop (a short single-robot run would get the serial one under parallel="auto")
-    opts = SimOptions(dt=dt, trial_period=period, trials=trials, record_every=0, record_trials="none", parallel=True,
-                      fastmath=fastmath)
+    # the parallel loop unless asked (a short single-robot run gets the serial one under parallel="auto")
+    opts = SimOptions(dt=dt, trial_period=period, trials=trials, record_every=0, record_trials="none",
+                      parallel=parallel, fastmath=fastmath)
     t0 = time.perf_counter()
     simulate(Arm2(), ConstantTorque(tau), Setpoint([1.0, 0.0]), CaoController(factor=FixedFactor(0.4)),
              q0=Q0, qd0=QD0, options=opts, safety=SAFETY, workspace=workspace)
@@ -185,6 +186,9 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
     _run(2, 1, 0.01)
     single_steps = 4 * 10_000
     single = max(single_steps / _run(1, 4, 10.0) for _ in range(repeats))
+    # the serial build (what parallel="auto" compiles for a small run), same robot, same process
+    _run(1, 1, 0.01, parallel=False)  # compile
+    serial = max(single_steps / _run(1, 4, 10.0, parallel=False) for _ in range(repeats))
     batch_steps = batch * 4 * 10_000
     cold = batch_steps / _run(batch, 4, 10.0)
     ws = Workspace()  # a cohort sweep reuses its profile buffers: measure that, warm
@@ -203,6 +207,7 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
     done("solve_ivp", t0)
     out = {
         "single_steps_per_s": single,
+        "single_steps_per_s_serial": serial,
         "batch_steps_per_s": batched,
         "batch_size": batch,
         "batch_steps_per_s_cold": cold,
