@@ -45,8 +45,9 @@ def _max_dq(run, res, rr):
 @pytest.mark.parametrize("sid, sets", [
     # two trials: the second reads the first's learned K profile and the adapter's interaction factor
     ("cao2021/3.1", {"trials": 2, "trial_period": 1.5}),
-    # the SEA arm (plant state beyond q, q̇), kinematics in the law, reset=False between operations
-    ("han2023/case1", {"operations": 2, "period": 1.0}),
+    # the SEA arm (plant state beyond q, q̇), kinematics (the fused kernel) in the law, reset=False between
+    # operations (slow: ~22 s of compiling three SEA loops; tests/robots checks the fused kernel in CI)
+    pytest.param("han2023/case1", {"operations": 2, "period": 1.0}, marks=pytest.mark.slow),
     # the muscle patient, the EMG estimate, the deformation latched in the law's scratch row (slow: the
     # subject's synthesis and calibration take ~30 s; test_lockstep_xu_law_with_an_observer is the fast one)
     pytest.param("xu2023/subject1", {"cycles": 1, "period": 1.0, "participation": "[0.5, 0.8]"},
@@ -84,7 +85,7 @@ def test_lockstep_over_udp_with_a_device_process():
     assert rr.commands_over_limit(run.safety.torque_limit, 1e9, 1e-3) == 0
 
 
-@pytest.mark.slow  # ~20 s of compiling; Cao, Han and the UDP run are the CI subset
+@pytest.mark.slow  # ~20 s of compiling; Cao and the UDP run are the CI subset
 def test_lockstep_xu_law_with_an_observer():
     """Xu's law (deformation, gain modification, τ̂_h from the GM observer: controller states, Euler-updated at
     the control instants) on the hip–knee robot, as ``aan compare`` builds it, with a constant patient."""
