@@ -188,6 +188,6 @@ def test_bench_states_its_duration_and_each_stage(monkeypatch):
     monkeypatch.setattr(bench, "run_benchmarks", fake)
     r = CliRunner().invoke(app, ["bench", "--json", "--batch", "7"])
     assert r.exit_code == 0, r.output
-    assert "about 2 minutes" in r.stderr and bench.ESTIMATE in r.stderr
+    assert "about 4 minutes" in r.stderr and bench.ESTIMATE in r.stderr
     assert all(f"{s} done" in r.stderr for s in ("Cao", "Han", "Xu"))
     assert json.loads(r.stdout)["batch_size"] == 7
