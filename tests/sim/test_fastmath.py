@@ -49,7 +49,8 @@ def test_cao_cohort_fast_build_is_the_strict_one_to_rounding():
     q0 = rng.uniform(-0.5, 0.5, (B, 2)) + [1.0, 0.0]
     # the serial loop: it compiles ~2.6x sooner, and the robots' results are the parallel loop's (test_batch.py)
     opts = SimOptions(trial_period=2.0, trials=3, record_every=0, record_trials="none", parallel=False)
-    args = (Arm2(), ConstantTorque(torque), Setpoint([1.0, 0.0]), CaoController(factor=TorqueFactor(tau_star=4.0, w_first=0.4)))
+    args = (Arm2(), ConstantTorque(torque), Setpoint([1.0, 0.0]),
+            CaoController(factor=TorqueFactor(tau_star=4.0, w_first=0.4)))
     kw = dict(q0=q0, qd0=[1.0, 0.0], safety=SafetyConfig(torque_limit=(1000.0, 1000.0)))
     strict = simulate(*args, options=opts, **kw)
     fast = simulate(*args, options=replace(opts, fastmath=True), **kw)

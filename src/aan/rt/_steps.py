@@ -13,7 +13,8 @@ arithmetic, so a lockstep run reproduces ``simulate(control="zoh")``:
   then the patient's torque at the new grid point (what the interaction-torque sensor reads).
 
 Free names: kernels ``dynamics``, ``plant_deriv``, ``patient_torque``, ``reference``, ``ctrl_law``,
-``ctrl_zdot``, ``kinematics``, ``dynamics_kin``; constants ``nxp``, ``n_dof``, ``nz``, ``nu``, ``has_kin``, ``has_dk``, ``has_z``, ``n_ref``,
+``ctrl_zdot``, ``kinematics``, ``dynamics_kin``; constants ``nxp``, ``n_dof``, ``nz``, ``nu``, ``has_kin``, ``has_dk``,
+``has_z``, ``n_ref``,
 ``n_th``, ``n_kk`` (4·nxp); ``CACHE``.
 """
 # flake8: noqa  (free names are bound by the builder)

@@ -13,6 +13,7 @@ import functools
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..sim.engine import kinematics_kernels
 from ..sim.kernel import _cached_loop_module, dynamics_kin_none, kin_none
 
 _STEPS_FILE = str(Path(__file__).with_name("_steps.py"))
@@ -51,7 +52,8 @@ class DeviceSteps:
 
 
 @functools.lru_cache(maxsize=None)
-def _controller_steps(dynamics, reference, law, zdot, kinematics, nxp, n_dof, nz, nu, dynamics_kin=dynamics_kin_none):
+def _controller_steps(dynamics, reference, law, zdot, kinematics, nxp, n_dof, nz, nu,
+                      dynamics_kin=dynamics_kin_none):
     has_kin = kinematics is not kin_none
     kernels = dict(dynamics=dynamics, reference=reference, ctrl_law=law, ctrl_zdot=zdot, kinematics=kinematics,
                    dynamics_kin=dynamics_kin)
@@ -72,10 +74,9 @@ def _device_steps(dynamics, plant_deriv, patient_torque, reference, nxp, n_dof, 
 def controller_steps(robot, reference, controller) -> ControllerSteps:
     """The controller side's compiled steps for ``controller`` with a model of ``robot`` following ``reference``."""
     law, zdot = controller.kernels
-    kin = robot.kinematics_kernel if "kinematics" in controller.needs else kin_none
-    dk = robot.dynamics_kinematics_kernel if kin is not kin_none else None
+    kin, dk = kinematics_kernels(robot, controller)
     return _controller_steps(robot.dynamics_kernel, reference.kernel, law, zdot, kin, robot.nx, robot.n_dof,
-                             controller.nz, controller.nu, dynamics_kin_none if dk is None else dk)
+                             controller.nz, controller.nu, dk)
 
 
 def device_steps(robot, patient, reference) -> DeviceSteps:

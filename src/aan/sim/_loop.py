@@ -7,7 +7,8 @@ free name is a compile-time constant or a component kernel given by the builder:
 * kernels: ``dynamics``, ``plant_deriv``, ``patient_torque``, ``reference``, ``ctrl_law``, ``ctrl_zdot``,
   ``kinematics``, ``plant_signals``, ``dynamics_kin``;
 * sizes and switches: ``nx``, ``nxp``, ``n_dof``, ``nz``, ``nu``, ``ncs``, ``nprof``, ``nps``, ``nhs``, ``zoh``,
-  ``task``, ``has_kin``, ``has_dk``, ``n_w``, ``o_th``, ``o_u``, ``o_cs``, ``o_ps``, ``o_hs``, ``o_ts``, ``ns``, ``has_ps``,
+  ``task``, ``has_kin``, ``has_dk``,
+  ``n_w``, ``o_th``, ``o_u``, ``o_cs``, ``o_ps``, ``o_hs``, ``o_ts``, ``ns``, ``has_ps``,
   ``n_th``, ``n_psig``, ``has_prof``, ``has_z``, ``n_ref``, ``n_cs``, ``n_pf``, ``n_kk``, ``n_acc``;
 * ``CACHE`` (numba's on-disk cache for a generated module), ``PARALLEL`` (``prange`` over the batch) and
   ``FASTMATH`` (a tuple of LLVM fast-math flags, empty for the strict build).

@@ -211,20 +211,30 @@ def _broadcast(arrays: dict[str, np.ndarray]) -> int:
     return next(iter(sizes.values()), 1)
 
 
+def kinematics_kernels(robot, controller):
+    """(kinematics, fused dynamics + kinematics) kernels of a loop: ``kin_none`` and ``dynamics_kin_none`` unless
+    the controller needs ``"kinematics"``; then the robot's kinematics kernel, and its fused kernel if it has one
+    (:attr:`~aan.sim.components.Robot.dynamics_kinematics_kernel`). The trial loop and the real-time controller
+    step choose them alike, so both compute the law's inputs with the same arithmetic."""
+    if "kinematics" not in controller.needs:
+        return kin_none, dynamics_kin_none
+    dk = robot.dynamics_kinematics_kernel
+    return robot.kinematics_kernel, dynamics_kin_none if dk is None else dk
+
+
 def trial_kernel(robot, patient: Patient, reference: Reference, controller: Controller, *, zoh: bool = False,
                  task: bool = False, parallel: bool = True, fastmath: bool = False):
     """The compiled trial loop of this combination of parts and its number of signals (see
     :func:`aan.sim.kernel.build_trial_kernel`; cached per combination for the process)."""
     law, zdot = controller.kernels
-    kin = robot.kinematics_kernel if "kinematics" in controller.needs else kin_none
-    dk = robot.dynamics_kinematics_kernel if kin is not kin_none else None
+    kin, dk = kinematics_kernels(robot, controller)
     nps = len(robot.signal_names)
     return build_trial_kernel(robot.dynamics_kernel, robot.kernel, patient.kernel, reference.kernel, law, zdot,
                               robot.nx, robot.n_dof, controller.nz, controller.nu, len(controller.signal_names),
                               controller.n_profile, bool(zoh), kinematics=kin, n_scratch=controller.scratch.size,
                               plant_signals=robot.signals_kernel if nps else plant_signals_none, nps=nps,
                               nhs=len(getattr(patient, "signal_names", ())), task=bool(task),
-                              parallel=bool(parallel), dynamics_kin=dynamics_kin_none if dk is None else dk,
+                              parallel=bool(parallel), dynamics_kin=dk,
                               fastmath=bool(fastmath))
 
 

@@ -271,7 +271,8 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
     n_acc = 2 * ns
 
     config = dict(nx=nx, nxp=nxp, n_dof=n_dof, nz=nz, nu=nu, ncs=ncs, nprof=nprof, nps=nps, nhs=nhs,
-                  zoh=bool(zoh), task=bool(task), has_kin=has_kin, has_dk=has_dk, n_w=n_w, o_th=o_th, o_u=o_u, o_cs=o_cs,
+                  zoh=bool(zoh), task=bool(task), has_kin=has_kin, has_dk=has_dk,
+                  n_w=n_w, o_th=o_th, o_u=o_u, o_cs=o_cs,
                   o_ps=o_ps, o_hs=o_hs, o_ts=o_ts, ns=ns, has_ps=has_ps, n_th=n_th, n_psig=n_psig,
                   has_prof=has_prof, has_z=has_z, n_ref=n_ref, n_cs=n_cs, n_pf=n_pf, n_kk=n_kk, n_acc=n_acc,
                   FASTMATH=FASTMATH_FLAGS if fastmath else ())
