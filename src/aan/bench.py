@@ -40,11 +40,11 @@ def check_batch(batch) -> int:
 
 
 def _run(batch: int, trials: int, period: float, dt: float = 1e-3, workspace=None, fastmath: bool = False,
-         parallel: bool = True):
+         parallel: bool = True, simd: bool = False):
     tau = np.tile([10.0, 0.0], (batch, 1))
     # the parallel loop unless asked (a short single-robot run gets the serial one under parallel="auto")
     opts = SimOptions(dt=dt, trial_period=period, trials=trials, record_every=0, record_trials="none",
-                      parallel=parallel, fastmath=fastmath)
+                      parallel=parallel, fastmath=fastmath, simd=simd)
     t0 = time.perf_counter()
     simulate(Arm2(), ConstantTorque(tau), Setpoint([1.0, 0.0]), CaoController(factor=FixedFactor(0.4)),
              q0=Q0, qd0=QD0, options=opts, safety=SAFETY, workspace=workspace)
@@ -202,6 +202,13 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
         strict_fm.append(batch_steps / _run(batch, 4, 10.0, workspace=ws))
         fast_fm.append(batch_steps / _run(batch, 4, 10.0, workspace=ws, fastmath=True))
     batched = max(batched, *strict_fm)
+    # the batch-vectorised loop (SimOptions(simd=True)) against the reference loop, interleaved
+    _run(batch, 1, 0.01, simd=True)  # compile
+    ref_sd, simd_sd = [], []
+    for _ in range(repeats):
+        ref_sd.append(batch_steps / _run(batch, 4, 10.0, workspace=ws))
+        simd_sd.append(batch_steps / _run(batch, 4, 10.0, workspace=ws, simd=True))
+    batched = max(batched, *ref_sd)
     done("Cao", t0)
     t0 = time.perf_counter()
     ivp = solve_ivp_rate()
@@ -214,6 +221,8 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
         "batch_steps_per_s_cold": cold,
         "batch_steps_per_s_fastmath": max(fast_fm),
         "fastmath_over_strict": max(fast_fm) / max(strict_fm),
+        "batch_steps_per_s_simd": max(simd_sd),
+        "simd_over_reference": max(simd_sd) / max(ref_sd),
         "solve_ivp_steps_per_s": ivp,
         "speedup_vs_solve_ivp": min(single, batched) / ivp,
         "speedup_single_vs_solve_ivp": single / ivp,

@@ -228,12 +228,13 @@ def _end_point(robot, q):
     return out[K_PX], out[K_PY]
 
 
-@pytest.mark.parametrize("rname", ROBOTS)
+@pytest.mark.parametrize("rname", [r if r == "Arm2" else pytest.param(r, marks=pytest.mark.slow) for r in ROBOTS])
 def test_a_controller_defined_outside_the_package_runs_on_every_robot(rname):
     """Three trials of 20 s at a set-point under τ: the law sees trial = 0, 1, 2 (its recorded signal), its
     error is K⁻¹τ/(1 + trial), and the kinematics it reads is the robot's end point at its state. (The
     hip–knee's Coulomb friction acts near rest as a damping of ~100 N m s/rad, so it gets a stiffer K to
-    settle within the trial.)"""
+    settle within the trial.) CI runs Arm2's (each robot compiles its own loop, ~11 s; the suite is at its
+    time budget); the others are slow-marked."""
     robot = ROBOTS[rname]()
     k = 40.0 if rname == "HipKneeRobot" else 5.0
     res = simulate(robot, ConstantTorque(TAU), Setpoint(Q0), GrowingPD(k), q0=Q0, qd0=[0.0, 0.0],

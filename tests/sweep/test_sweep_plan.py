@@ -164,7 +164,9 @@ def test_a_failed_robots_numbers_are_null_never_a_number():
     assert {f.name: f.type for f in ok.schema} == {f.name: f.type for f in t.schema}
 
 
+@pytest.mark.slow
 def test_cohort_shards_equal_one_batch_of_the_whole_cohort():
+    """(slow: ~30 s of compiling the comparison's loops; CI keeps the shard identity and byte tests above)"""
     p = make_plan("compare:cao", sets=TINY, cohort=4, shard_size=2)
     whole = make_plan("compare:cao", sets=TINY, cohort=4)
     parts = [_table(run_shard(payload_of(p, s, sweep_provenance={}))) for s in p.shards]

@@ -19,7 +19,8 @@ import numpy as np
 from .._validate import ConfigError, choice, positive
 from ..provenance import provenance
 from .components import Controller, Patient, Reference, TrialSummary, check_compatible, static_block
-from .kernel import build_trial_kernel, dynamics_kin_none, kin_none, plant_signals_none, task_signal_names
+from .kernel import (STATUS_RERUN, build_trial_kernel, dynamics_kin_none, kin_none, plant_signals_none,
+                     task_signal_names)
 from .result import SimulationResult
 from .safety import C_STOPPED, COUNTER_NAMES, N_COUNTERS, SafetyConfig
 
@@ -80,6 +81,14 @@ class SimOptions:
         sees NaN and inf. Default False: the strict reference build, which the papers' reproductions use.
         The fast build differs from the strict one by rounding only: tests/sim/test_fastmath.py holds a cohort
         of each paper's loop to 1e-9 relative of it; ``aan bench`` reports the speed ratio.
+    simd : bool
+        The batch-vectorised loop (:mod:`aan.sim._loop_lanes`): chunks of
+        :data:`~aan.sim.kernel.SIMD_LANES` robots advance in lockstep, so LLVM vectorises each step across
+        robots, with a sin/cos made of FMA and selects (:func:`aan.sim._lanes.sincos_vec`, within 2 ulp of
+        libm's). A robot whose trial meets a fault, a stop, divergence or the workspace bound is re-run by the
+        reference loop, so statuses and counters are the reference loop's. Continuous control only. Default
+        False (the reproductions use the reference loop); results differ from it by rounding only, held to
+        1e-9 relative by tests/sim/test_lanes.py. Pays for a batch (hundreds of robots and more).
     """
 
     dt: float = field(default=1e-3, metadata={"unit": "s"})
@@ -93,6 +102,7 @@ class SimOptions:
     task_signals: bool = False
     parallel: object = "auto"
     fastmath: bool = False
+    simd: bool = False
 
     def __post_init__(self):
         positive("dt", self.dt)
@@ -126,6 +136,11 @@ class SimOptions:
             raise ConfigError(f"task_signals must be True or False, got {self.task_signals!r}")
         if not isinstance(self.fastmath, (bool, np.bool_)):
             raise ConfigError(f"fastmath must be True or False, got {self.fastmath!r}")
+        if not isinstance(self.simd, (bool, np.bool_)):
+            raise ConfigError(f"simd must be True or False, got {self.simd!r}")
+        if self.simd and self.control != "continuous":
+            raise ConfigError("simd=True runs continuous control only (the batch-vectorised loop has no "
+                              "zero-order hold); use control='continuous' or simd=False")
         rt = self.record_trials
         if isinstance(rt, str):
             choice("record_trials", rt, ("all", "last", "none"))
@@ -223,9 +238,10 @@ def kinematics_kernels(robot, controller):
 
 
 def trial_kernel(robot, patient: Patient, reference: Reference, controller: Controller, *, zoh: bool = False,
-                 task: bool = False, parallel: bool = True, fastmath: bool = False):
+                 task: bool = False, parallel: bool = True, fastmath: bool = False, simd: tuple | None = None):
     """The compiled trial loop of this combination of parts and its number of signals (see
-    :func:`aan.sim.kernel.build_trial_kernel`; cached per combination for the process)."""
+    :func:`aan.sim.kernel.build_trial_kernel`; cached per combination for the process). ``simd``: the
+    batch-vectorised loop's ``(shared_all, row lengths...)``, or None."""
     law, zdot = controller.kernels
     kin, dk = kinematics_kernels(robot, controller)
     nps = len(robot.signal_names)
@@ -235,7 +251,7 @@ def trial_kernel(robot, patient: Patient, reference: Reference, controller: Cont
                               plant_signals=robot.signals_kernel if nps else plant_signals_none, nps=nps,
                               nhs=len(getattr(patient, "signal_names", ())), task=bool(task),
                               parallel=bool(parallel), dynamics_kin=dk,
-                              fastmath=bool(fastmath))
+                              fastmath=bool(fastmath), simd=simd)
 
 
 def signal_names(robot, patient: Patient, controller: Controller, *, task: bool = False) -> tuple[str, ...]:
@@ -374,12 +390,18 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
         n_samples = np.zeros(B, dtype=np.int64)
         x_end = np.zeros_like(xz)
         prev_step = 1 if prev.shape[1] > 1 else 0
-        run_trial(xz, arrays["robot"], pm, shared, arrays["patient"], arrays["reference"], pc, pst, ps, pw, prev,
-                  prev_step,
-                  cur,
-                  i, options.dt, N, options.control_every,
-                  options.record_every if keep else 0, rec, sums, sumsq, final, counters, status,
-                  n_samples, x_end)
+        args = [xz, arrays["robot"], pm, shared, arrays["patient"], arrays["reference"], pc, pst, ps, pw, prev,
+                prev_step, cur, i, options.dt, N, options.control_every,
+                options.record_every if keep else 0, rec, sums, sumsq, final, counters, status, n_samples, x_end]
+        if options.simd:
+            rows = (bool(np.all(shared)), arrays["robot"].shape[1], pm.shape[1], arrays["patient"].shape[1],
+                    arrays["reference"].shape[1], pc.shape[1], ps.shape[1])
+            lanes, _ = trial_kernel(robot, patient, reference, controller, task=task, parallel=parallel,
+                                    fastmath=options.fastmath, simd=rows)
+            lanes(*args)
+            _rerun_on_reference(run_trial, args, B)
+        else:
+            run_trial(*args)
         cnt = n_samples[:, None].astype(float)
         # a diverging robot can overflow its running sums: keep every summary finite
         big = np.finfo(float).max
@@ -421,6 +443,27 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
               "provenance": provenance(options=_options_json(options), safety=_safety_json(safety),
                                        robot=repr(robot), batch_size=B)},
     )
+
+
+#: positions in the trial loop's arguments of the outputs that a re-run robot's trial rewrites, and of every
+#: argument with one row per robot (or a single row shared by the batch; never the static block or workspace)
+_OUT_ARGS = (12, 18, 19, 20, 21, 22, 23, 24, 25)
+_ROW_ARGS = (0, 1, 2, 3, 4, 5, 6, 8, 10) + _OUT_ARGS
+
+
+def _rerun_on_reference(run_trial, args: list, B: int) -> None:
+    """Re-run, with the reference loop ``run_trial``, the robots that the batch-vectorised loop marked
+    ``STATUS_RERUN``, on their rows of every per-robot argument, and write their outputs back."""
+    status = args[23]
+    bad = np.flatnonzero(status == STATUS_RERUN)
+    if bad.size == 0:
+        return
+    sub = [a[bad] if j in _ROW_ARGS and a.shape[0] == B else a for j, a in enumerate(args)]
+    sub[23] = np.zeros(bad.size, dtype=np.int64)
+    run_trial(*sub)
+    for j in _OUT_ARGS:
+        if args[j].shape[0] == B:
+            args[j][bad] = sub[j]
 
 
 def _options_json(options: SimOptions) -> dict:
