@@ -149,10 +149,10 @@ def startup_benchmarks(scenario: str = "cao2021/3.1") -> dict:
     return {"show_s": show, "cold_start_s": cold, "warm_start_s": warm, "warm_start_over_show": warm / show}
 
 
-#: what ``aan bench`` says it takes (measured on a 2-core machine with a warm loop cache: Cao ~65 s (single,
-#: serial, batch, fast build), solve_ivp ~1 s, Han ~40 s, Xu (batch 1000) ~125 s, start-up runs ~10 s; a cold
-#: cache adds ~60 s of compiling)
-ESTIMATE = "about 4 minutes on 2 cores (5 with a cold compile cache)"
+#: what ``aan bench`` says it takes (measured on a 2-core machine with a warm loop cache: Cao ~80 s (single,
+#: serial, batch, fast build, batch-vectorised loop), solve_ivp ~1 s, Han ~40 s, Xu (batch 1000) ~125 s, start-up
+#: runs ~10 s; a cold cache adds ~120 s of compiling)
+ESTIMATE = "about 4 minutes on 2 cores (6 with a cold compile cache)"
 
 
 def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu: bool = True,
