@@ -123,10 +123,11 @@ def _compare(ref, lanes):
 
 @pytest.mark.slow
 def test_cao_cohort_lanes_loop_is_the_reference_loop_to_rounding():
-    """20 robots (two whole chunks of 8 and a tail of 4), learned profiles over 3 trials, traces kept (slow:
-    the lanes loop compiles in ~40-60 s on a cold cache, and the CI suite is at its time budget)."""
+    """20 robots (two whole chunks of 8 and a tail of 4), learned profiles over 3 trials, traces and the task
+    signals kept (slow: the lanes loop compiles in ~30-60 s on a cold cache, and the CI suite is at its time
+    budget)."""
     args, q0 = _cohort(20)
-    opts = SimOptions(trial_period=2.0, trials=3, record_every=10, parallel=False)
+    opts = SimOptions(trial_period=2.0, trials=3, record_every=10, parallel=False, task_signals=True)
     kw = dict(q0=q0, qd0=[1.0, 0.0], safety=SafetyConfig(torque_limit=(1000.0, 1000.0)))
     ref = simulate(*args, options=opts, **kw)
     lanes = simulate(*args, options=replace(opts, simd=True), **kw)

@@ -31,7 +31,7 @@ import numba as nb
 from aan.sim._stack import stack_array
 from aan.sim.layout import D_F1, D_F2, D_G1, D_G2, D_KIN, D_KIN_REF, N_DYN
 from aan.sim._pipeline import SimplifyCompiler
-from aan.sim.safety import C_RATE_LIMITED, C_SATURATED, C_STOPPED, inside_workspace
+from aan.sim.safety import C_RATE_LIMITED, C_SATURATED, C_STOPPED
 from aan.sim.kernel import STATUS_RERUN, fill
 
 _FM = set(FASTMATH) if FASTMATH else False
@@ -142,7 +142,9 @@ def lane_eval(l, first, ts, hs, budget, wt, B, b0, soa, heap, pst, strides, fk, 
         q_pp = p_pp
     else:
         q_pp = pp[min(b0 + l, B - 1) * s_pp]
-    if cp_pm:
+    if shared_all:
+        q_pm = q_pp  # not read: one evaluation of the plant's dynamics serves the law
+    elif cp_pm:
         load(PM, 0, n_pm, l, p_pm)
         q_pm = p_pm
     else:
@@ -277,8 +279,6 @@ def run_trial(x0, pp, pm, shared, ph, pref, pc, pst, ps, pw, prev, prev_step, cu
         p_pref = stack_array(n_pref)
         p_pc = stack_array(n_pc)
         p_ps = stack_array(n_ps)
-        x = stack_array(nx)
-        sig = stack_array(ns)
         fill(pprev, 0.0)
         # what a lane evaluation reads and writes (stage 0 reads the profile at t from PRF's first block)
         soa = (X, DX, KS, UL, U, CS, PO, WS, PC, PSF, PRS, PP, PM, PH, PREF)
@@ -339,33 +339,23 @@ def run_trial(x0, pp, pm, shared, ph, pref, pc, pst, ps, pw, prev, prev_step, cu
             if k < n_steps:
                 for j in range(W_nx):
                     XN[j] = X[j] + dt / 6.0 * KS[j]
-            # ---- bookkeeping, one robot at a time ----
+            # ---- bookkeeping: the grid point's signals and their running sums, vectorised over the lanes (a
+            # lane that faulted is re-run by the reference loop, so what is summed for it here is never used) ----
+            later = k < n_steps
             for l in range(W):
-                b = b0 + l
-                if b >= B or BAD[l] > 0.0:
-                    continue
-                later = k < n_steps
-                if FLG[l] > 0.0 or (later and FLG[W + l] > 0.0):
-                    BAD[l] = 1.0
-                    continue
-                CNT_R[l] += NRL[l]
-                CNT_S[l] += NSA[l]
-                if has_prof:
-                    for j in range(nprof):
-                        cur[b, k, j] = PO0[j * W + l]
                 for j in range(nxp):
-                    sig[j] = X[j * W + l]
+                    SIG[j * W + l] = X[j * W + l]
                 for j in range(n_dof):
-                    sig[o_th + j] = TH0[j * W + l]
+                    SIG[(o_th + j) * W + l] = TH0[j * W + l]
                 for j in range(nu):
-                    sig[o_u + j] = UL[j * W + l]
+                    SIG[(o_u + j) * W + l] = UL[j * W + l]
                 for j in range(ncs):
-                    sig[o_cs + j] = CS0[j * W + l]
+                    SIG[(o_cs + j) * W + l] = CS0[j * W + l]
                 if has_ps:
                     for j in range(nps):
-                        sig[o_ps + j] = PS0[j * W + l]
+                        SIG[(o_ps + j) * W + l] = PS0[j * W + l]
                 for j in range(nhs):
-                    sig[o_hs + j] = TH0[(n_dof + j) * W + l]
+                    SIG[(o_hs + j) * W + l] = TH0[(n_dof + j) * W + l]
                 if task:
                     p_r = 0.0
                     p_h = 0.0
@@ -373,40 +363,56 @@ def run_trial(x0, pp, pm, shared, ph, pref, pc, pst, ps, pw, prev, prev_step, cu
                     for j in range(n_dof):
                         v = X[(n_dof + j) * W + l]
                         tj = TH0[j * W + l]
-                        uj = UL[j * W + l]
-                        sig[o_ts + j] = X[j * W + l] - R0[j * W + l]
-                        p_r += uj * v
+                        SIG[(o_ts + j) * W + l] = X[j * W + l] - R0[j * W + l]
+                        p_r += UL[j * W + l] * v
                         p_h += tj * v
                         th2 += tj * tj
-                    PEAK[l] = max(PEAK[l], math.sqrt(th2))
-                    sig[o_ts + n_dof] = p_r
-                    sig[o_ts + n_dof + 1] = p_h
-                    sig[o_ts + n_dof + 2] = max(p_r, 0.0)
-                    sig[o_ts + n_dof + 3] = max(p_h, 0.0)
-                    sig[o_ts + n_dof + 4] = PEAK[l]
+                    # max(peak, ‖τ_h‖) and the positive parts as selects (the builtin max is a call)
+                    nrm = math.sqrt(th2)
+                    pk = PEAK[l]
+                    pk = pk if pk >= nrm else nrm
+                    PEAK[l] = pk
+                    SIG[(o_ts + n_dof) * W + l] = p_r
+                    SIG[(o_ts + n_dof + 1) * W + l] = p_h
+                    SIG[(o_ts + n_dof + 2) * W + l] = p_r if p_r >= 0.0 else 0.0
+                    SIG[(o_ts + n_dof + 3) * W + l] = p_h if p_h >= 0.0 else 0.0
+                    SIG[(o_ts + n_dof + 4) * W + l] = pk
                     p_a = ((UL[l] - G0[l]) * X[n_dof * W + l]
                            + (UL[W + l] - G0[W + l]) * X[(n_dof + 1) * W + l])
-                    sig[o_ts + n_dof + 5] = p_a
-                    sig[o_ts + n_dof + 6] = max(p_a, 0.0)
+                    SIG[(o_ts + n_dof + 5) * W + l] = p_a
+                    SIG[(o_ts + n_dof + 6) * W + l] = p_a if p_a >= 0.0 else 0.0
                 for j in range(ns):
-                    v = sig[j]
+                    v = SIG[j * W + l]
                     ACC[j * W + l] += v
                     ACC[(ns + j) * W + l] += v * v
-                    SIG[j * W + l] = v
-                if do_rec and k % rec_every == 0:
-                    i = k // rec_every
-                    for j in range(ns):
-                        rec[b, i, j] = sig[j]
+                # a fault in this step's evaluations (the later stages' only if the step is taken)
+                fault = FLG[l] + (FLG[W + l] if later else 0.0)
+                CNT_R[l] += NRL[l] + (NRL[W + l] if later else 0.0)
+                CNT_S[l] += NSA[l] + (NSA[W + l] if later else 0.0)
                 if later:
-                    CNT_R[l] += NRL[W + l]
-                    CNT_S[l] += NSA[W + l]
+                    # the new state: finite and inside the workspace (inside_workspace without its early exit)
                     good = True
+                    for j in range(n_dof):
+                        q = XN[j * W + l]
+                        v = XN[(n_dof + j) * W + l]
+                        good = good & (pw[j] <= q) & (q <= pw[n_dof + j]) & (abs(v) <= pw[2 * n_dof + j])
                     for j in range(nx):
-                        v = XN[j * W + l]
-                        x[j] = v
-                        good = good and math.isfinite(v)
-                    if not (good and inside_workspace(pw, x, n_dof)):
-                        BAD[l] = 1.0
+                        good = good & math.isfinite(XN[j * W + l])
+                    fault += 0.0 if good else 1.0
+                BAD[l] = BAD[l] if fault == 0.0 else 1.0
+            # traces and the profile: heap writes, one robot at a time
+            if (do_rec and k % rec_every == 0) or has_prof:
+                i = k // rec_every if do_rec else 0
+                for l in range(W):
+                    b = b0 + l
+                    if b >= B or BAD[l] > 0.0:
+                        continue
+                    if do_rec and k % rec_every == 0:
+                        for j in range(ns):
+                            rec[b, i, j] = SIG[j * W + l]
+                    if has_prof:
+                        for j in range(nprof):
+                            cur[b, k, j] = PO0[j * W + l]
             if k < n_steps:
                 for j in range(W_nx):
                     X[j] = XN[j]
