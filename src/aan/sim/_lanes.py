@@ -96,6 +96,18 @@ def vcos(x):
     return sincos_vec(x)[1]
 
 
+@nb.njit(inline="always")
+def vmin(a, b):
+    """min(a, b) of two scalars as a select (Python's: the first unless the second is smaller)."""
+    return b if b < a else a
+
+
+@nb.njit(inline="always")
+def vmax(a, b):
+    """max(a, b) of two scalars as a select (Python's: the first unless the second is larger)."""
+    return b if b > a else a
+
+
 def _shim(module, name: str):
     """A module object with the attributes of ``module`` but sin/cos replaced (what a lane kernel sees as np/math)."""
     m = pytypes.ModuleType(name)
@@ -122,11 +134,26 @@ def _swap(v):
     return v
 
 
+def _two_args(py, name: str) -> bool:
+    """True when every call of the builtin ``name`` in ``py``'s source has two positional arguments."""
+    import ast
+    import inspect
+    import textwrap
+
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(py)))
+    except (OSError, TypeError, SyntaxError):
+        return False
+    calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == name]
+    return bool(calls) and all(len(c.args) == 2 and not c.keywords and not any(isinstance(a, ast.Starred) for a in c.args)
+                               for c in calls)
+
+
 @functools.lru_cache(maxsize=None)
 def lane_kernel(f):
     """The lanes build's copy of kernel ``f`` (a numba dispatcher): the same code with sin/cos bound to
-    :func:`vsin`/:func:`vcos`, and every dispatcher it calls copied the same way (recursively), compiled
-    ``inline="always"``. Returns ``f`` itself when the JIT is disabled."""
+    :func:`vsin`/:func:`vcos`, the builtins min/max of two scalars as :func:`vmin`/:func:`vmax`, and every
+    dispatcher it calls copied the same way (recursively), compiled ``inline="always"``. Returns ``f`` itself when the JIT is disabled."""
     if nb.config.DISABLE_JIT or not isinstance(f, CPUDispatcher):
         return f
     py = f.py_func
@@ -135,6 +162,10 @@ def lane_kernel(f):
     for name in code.co_names:
         if name in g:
             g[name] = _swap(g[name])
+    # the builtins min and max (numba's are calls) as selects, where a kernel uses them on two scalars
+    for name, f2 in (("min", vmin), ("max", vmax)):
+        if name in code.co_names and name not in g and _two_args(py, name):
+            g[name] = f2
     closure = None
     if py.__closure__:
         closure = tuple(pytypes.CellType(_swap(c.cell_contents)) for c in py.__closure__)

@@ -2,8 +2,9 @@
 :func:`aan.sim.kernel.build_trial_kernel` like :mod:`aan.sim._loop`, whose free names it shares, plus:
 
 * ``W`` (robots per chunk: the lanes), ``shared_all`` (every robot's model is its plant: one dynamics
-  evaluation serves both), and per parameter row ``n_<row>`` (its length) and ``cp_<row>`` (copied to the
-  stack per lane; a long row, e.g. a tabulated reference, is read in place);
+  evaluation serves both), and per parameter row ``n_<row>`` (its length), ``cp_<row>`` (copied to the
+  stack per lane; a long row, e.g. a tabulated reference, is read in place) and ``sh_<row>`` (one row for the
+  batch);
 * the kernels are the lanes build's copies (:func:`aan.sim._lanes.lane_kernel`: sin/cos without calls).
 
 Shape: ``prange`` over chunks of W robots; per RK4 stage, one **lane loop** evaluates the right-hand side
@@ -122,7 +123,7 @@ def lane_eval(l, first, ts, hs, budget, wt, B, b0, soa, heap, pst, strides, fk, 
     the command (``first``: the grid point's, the rate limit's reference until the next one). The arrays come
     in tuples (a call of more than 30 arguments compiles to a star-args call, which numba cannot inline)."""
     X, DX, KS, UL, U, CS, PO, WS, PC, PSF, PRS, PP, PM, PH, PREF = soa
-    pp, pm, ph, pref = heap
+    pp, pm, ph, pref, v_pp, v_pm, v_ph, v_pref = heap
     s_pp, s_pm, s_ph, s_pref = strides
     xs, dx, r, th, u, u_last, cs, pout, pprev, w, dp, dm, p_pp, p_pm, p_ph, p_pref, p_pc, p_ps = prv
     for j in range(nx):
@@ -141,24 +142,24 @@ def lane_eval(l, first, ts, hs, budget, wt, B, b0, soa, heap, pst, strides, fk, 
         load(PP, 0, n_pp, l, p_pp)
         q_pp = p_pp
     else:
-        q_pp = pp[min(b0 + l, B - 1) * s_pp]
+        q_pp = v_pp if sh_pp else pp[min(b0 + l, B - 1) * s_pp]
     if shared_all:
         q_pm = q_pp  # not read: one evaluation of the plant's dynamics serves the law
     elif cp_pm:
         load(PM, 0, n_pm, l, p_pm)
         q_pm = p_pm
     else:
-        q_pm = pm[min(b0 + l, B - 1) * s_pm]
+        q_pm = v_pm if sh_pm else pm[min(b0 + l, B - 1) * s_pm]
     if cp_ph:
         load(PH, 0, n_ph, l, p_ph)
         q_ph = p_ph
     else:
-        q_ph = ph[min(b0 + l, B - 1) * s_ph]
+        q_ph = v_ph if sh_ph else ph[min(b0 + l, B - 1) * s_ph]
     if cp_pref:
         load(PREF, 0, n_pref, l, p_pref)
         q_pref = p_pref
     else:
-        q_pref = pref[min(b0 + l, B - 1) * s_pref]
+        q_pref = v_pref if sh_pref else pref[min(b0 + l, B - 1) * s_pref]
     dp[D_F1] = 0.0
     dp[D_F2] = 0.0
     dm[D_F1] = 0.0
@@ -283,7 +284,10 @@ def run_trial(x0, pp, pm, shared, ph, pref, pc, pst, ps, pw, prev, prev_step, cu
         # what a lane evaluation reads and writes (stage 0 reads the profile at t from PRF's first block)
         soa = (X, DX, KS, UL, U, CS, PO, WS, PC, PSF, PRS, PP, PM, PH, PREF)
         soa0 = (X, DX, KS, UL, U, CS, PO, WS, PC, PSF, PRF, PP, PM, PH, PREF)
-        heap = (pp, pm, ph, pref)
+        # a long row shared by the batch (a tabulated reference, a patient's table) is one view for the chunk:
+        # a view made in the lane loop costs reference-count calls there
+        b_0 = min(b0, B - 1)
+        heap = (pp, pm, ph, pref, pp[b_0 * s_pp], pm[b_0 * s_pm], ph[b_0 * s_ph], pref[b_0 * s_pref])
         strides = (s_pp, s_pm, s_ph, s_pref)
         prv = (xs, dx, r, th, u, u_last, cs, pout, pprev, w, dp, dm, p_pp, p_pm, p_ph, p_pref, p_pc, p_ps)
         h = 0.5 * dt
@@ -317,7 +321,12 @@ def run_trial(x0, pp, pm, shared, ph, pref, pc, pst, ps, pw, prev, prev_step, cu
                         G0[l] = dm[D_G1]
                         G0[W + l] = dm[D_G2]
                 if has_ps:
-                    plant_signals(p_pp if cp_pp else pp[min(b0 + l, B - 1) * s_pp], xs, u, dp, psig)
+                    if cp_pp:
+                        plant_signals(p_pp, xs, u, dp, psig)
+                    elif sh_pp:
+                        plant_signals(heap[4], xs, u, dp, psig)
+                    else:
+                        plant_signals(pp[min(b0 + l, B - 1) * s_pp], xs, u, dp, psig)
                     store(psig, n_psig, PS0, 0, l)
                 FLG[l] = f
                 NRL[l] = nr

@@ -241,7 +241,7 @@ def trial_kernel(robot, patient: Patient, reference: Reference, controller: Cont
                  task: bool = False, parallel: bool = True, fastmath: bool = False, simd: tuple | None = None):
     """The compiled trial loop of this combination of parts and its number of signals (see
     :func:`aan.sim.kernel.build_trial_kernel`; cached per combination for the process). ``simd``: the
-    batch-vectorised loop's ``(shared_all, row lengths...)``, or None."""
+    batch-vectorised loop's ``(shared_all, row lengths, single rows)``, or None."""
     law, zdot = controller.kernels
     kin, dk = kinematics_kernels(robot, controller)
     nps = len(robot.signal_names)
@@ -394,8 +394,10 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
                 prev_step, cur, i, options.dt, N, options.control_every,
                 options.record_every if keep else 0, rec, sums, sumsq, final, counters, status, n_samples, x_end]
         if options.simd:
-            rows = (bool(np.all(shared)), arrays["robot"].shape[1], pm.shape[1], arrays["patient"].shape[1],
-                    arrays["reference"].shape[1], pc.shape[1], ps.shape[1])
+            rows = (bool(np.all(shared)),
+                    (arrays["robot"].shape[1], pm.shape[1], arrays["patient"].shape[1], arrays["reference"].shape[1],
+                     pc.shape[1], ps.shape[1]),
+                    tuple(a.shape[0] == 1 for a in (arrays["robot"], pm, arrays["patient"], arrays["reference"])))
             lanes, _ = trial_kernel(robot, patient, reference, controller, task=task, parallel=parallel,
                                     fastmath=options.fastmath, simd=rows)
             lanes(*args)

@@ -257,8 +257,9 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
     ``dynamics_kin`` (a robot's :attr:`~aan.sim.components.Robot.dynamics_kinematics_kernel`) replaces the
     dynamics and the kinematics at the state where the law runs, when the loop has kinematics.
     ``fastmath``: compile with :data:`FASTMATH_FLAGS` (a separate generated module; the default is strict).
-    ``simd``: None for the reference loop, else ``(shared_all, n_pp, n_pm, n_ph, n_pref, n_pc, n_ps)`` (every
-    robot's model is its plant; the parameter rows' lengths) for the batch-vectorised loop
+    ``simd``: None for the reference loop, else ``(shared_all, (n_pp, n_pm, n_ph, n_pref, n_pc, n_ps),
+    (single_pp, single_pm, single_ph, single_pref))`` (every robot's model is its plant; the parameter rows'
+    lengths; which are one row for the batch) for the batch-vectorised loop
     (:mod:`aan.sim._loop_lanes`), which needs continuous control (``zoh`` False).
     """
     nx = nxp + nz
@@ -300,12 +301,14 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
     if simd is not None:
         if zoh:
             raise ValueError("the batch-vectorised loop runs continuous control only")
-        shared_all, *lengths = simd
+        shared_all, lengths, singles = simd
         W = SIMD_LANES
         config |= dict(W=W, shared_all=bool(shared_all))
         for name, n in zip(("pp", "pm", "ph", "pref", "pc", "ps"), lengths):
             config[f"n_{name}"] = max(int(n), 1)
             config[f"cp_{name}"] = int(n) <= SIMD_ROW_MAX
+        for name, one in zip(("pp", "pm", "ph", "pref"), singles):
+            config[f"sh_{name}"] = bool(one)
         # the sizes of the chunk's [field][lane] blocks (stack arrays need literal sizes)
         sizes = dict(nx=nx, nu=nu, cs=n_cs, pf=n_pf, w=n_w, th=n_th, ref=n_ref, psig=n_psig, acc=n_acc, ns=ns)
         sizes |= {k: config[f"n_{k}"] for k in ("pp", "pm", "ph", "pref", "pc", "ps")}
