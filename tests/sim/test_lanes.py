@@ -135,10 +135,10 @@ def test_cao_cohort_lanes_loop_is_the_reference_loop_to_rounding():
     assert lanes.meta["provenance"]["options"]["simd"] is True
 
 
-@pytest.mark.slow
 def test_robots_that_meet_the_safety_stage_or_diverge_are_the_reference_loops_bit_for_bit():
-    """Saturation and a rate limit on every robot (counted by the lanes loop), a velocity limit that some
-    robots exceed (a sensor fault: latched stop, re-run by the reference loop) and one robot that diverges."""
+    """Saturation and a rate limit (counted by the lanes loop), a velocity limit that some robots exceed (a
+    sensor fault: latched stop, re-run by the reference loop) and one robot that leaves the workspace; learned
+    profiles and traces. In CI (~30 s of compiling the serial lanes loop): the lanes loop's one check there."""
     args, q0 = _cohort(20, seed=5)
     q0[7] = [1.0, 0.0]
     qd0 = np.zeros((20, 2))

@@ -10,10 +10,13 @@
 Shape: ``prange`` over chunks of W robots; per RK4 stage, one **lane loop** evaluates the right-hand side
 of every robot of the chunk. Its body has no calls, no early exits and no views of heap arrays (every scratch
 array is lane-private on the stack and indexed by constants, so LLVM keeps it in registers; what a lane
-carries from stage to stage is in [field][lane] blocks), so LLVM vectorises it across robots. The stage
-loop is not unrolled, so the kernels are inlined once (compile time as the reference loop's). The
-bookkeeping (summaries, traces, profiles, statuses) runs in a scalar lane loop after each step. Stage 2
-evaluates the reference again (same t, same value) where the reference loop reuses stage 1's.
+carries from stage to stage is in [field][lane] blocks), so LLVM vectorises it across robots. Every address
+in a lane loop is a constant offset plus the lane (LLVM vectorises nothing else), so stage 0, which also
+keeps the grid point's outputs, has its own lane loop, and stages 1-3 share one in a stage loop: the kernels
+are inlined twice (unrolling the four stages reached ~5 % more at four times the compile time). The
+bookkeeping (signals, running sums, fault and workspace flags) is a vectorised lane loop too; traces and
+profile writes go to the heap one robot at a time. Stage 2 evaluates the reference again (same t, same
+value) where the reference loop reuses stage 1's.
 
 The vectorised body handles the common case exactly as :mod:`aan.sim._loop` does, including the rate limit
 and saturation of the safety stage and their counters. A robot whose trial meets anything else (a sensor

@@ -88,7 +88,9 @@ class SimOptions:
         libm's). A robot whose trial meets a fault, a stop, divergence or the workspace bound is re-run by the
         reference loop, so statuses and counters are the reference loop's. Continuous control only. Default
         False (the reproductions use the reference loop); results differ from it by rounding only, held to
-        1e-9 relative by tests/sim/test_lanes.py. Pays for a batch (hundreds of robots and more).
+        1e-9 relative by tests/sim/test_lanes.py. Pays for a batch whose lane loop vectorises: Cao at
+        B = 1000, 3.0e7 robot-steps/s against 1.2e7 on 2 cores; Han's does not yet (0.7×, table gathers), and
+        it compiles in 30-100 s (docs/architecture.md).
     """
 
     dt: float = field(default=1e-3, metadata={"unit": "s"})
