@@ -195,20 +195,19 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
     ws = Workspace()  # a cohort sweep reuses its profile buffers: measure that, warm
     _run(batch, 1, 10.0, workspace=ws)
     batched = max(batch_steps / _run(batch, 4, 10.0, workspace=ws) for _ in range(repeats))
-    # the fast build (SimOptions(fastmath=True)) against this strict one, interleaved, same workspace
-    _run(batch, 1, 0.01, fastmath=True)  # compile
-    strict_fm, fast_fm = [], []
-    for _ in range(repeats):
-        strict_fm.append(batch_steps / _run(batch, 4, 10.0, workspace=ws))
-        fast_fm.append(batch_steps / _run(batch, 4, 10.0, workspace=ws, fastmath=True))
-    batched = max(batched, *strict_fm)
-    # the batch-vectorised loop (SimOptions(simd=True)) against the reference loop, interleaved
-    _run(batch, 1, 0.01, simd=True)  # compile
-    ref_sd, simd_sd = [], []
-    for _ in range(repeats):
-        ref_sd.append(batch_steps / _run(batch, 4, 10.0, workspace=ws))
-        simd_sd.append(batch_steps / _run(batch, 4, 10.0, workspace=ws, simd=True))
-    batched = max(batched, *ref_sd)
+    def against_reference(**variant):
+        """Best rates (reference loop, variant) at this batch, interleaved in one workspace."""
+        _run(batch, 1, 0.01, **variant)  # compile
+        ref, var = [], []
+        for _ in range(repeats):
+            ref.append(batch_steps / _run(batch, 4, 10.0, workspace=ws))
+            var.append(batch_steps / _run(batch, 4, 10.0, workspace=ws, **variant))
+        return max(ref), max(var)
+
+    # the fast build (SimOptions(fastmath=True)) and the batch-vectorised loop (simd=True) against the strict one
+    strict_fm, fast_fm = against_reference(fastmath=True)
+    ref_sd, simd_sd = against_reference(simd=True)
+    batched = max(batched, strict_fm, ref_sd)
     done("Cao", t0)
     t0 = time.perf_counter()
     ivp = solve_ivp_rate()
@@ -219,10 +218,10 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
         "batch_steps_per_s": batched,
         "batch_size": batch,
         "batch_steps_per_s_cold": cold,
-        "batch_steps_per_s_fastmath": max(fast_fm),
-        "fastmath_over_strict": max(fast_fm) / max(strict_fm),
-        "batch_steps_per_s_simd": max(simd_sd),
-        "simd_over_reference": max(simd_sd) / max(ref_sd),
+        "batch_steps_per_s_fastmath": fast_fm,
+        "fastmath_over_strict": fast_fm / strict_fm,
+        "batch_steps_per_s_simd": simd_sd,
+        "simd_over_reference": simd_sd / ref_sd,
         "solve_ivp_steps_per_s": ivp,
         "speedup_vs_solve_ivp": min(single, batched) / ivp,
         "speedup_single_vs_solve_ivp": single / ivp,

@@ -312,8 +312,7 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
         # the sizes of the chunk's [field][lane] blocks (stack arrays need literal sizes)
         sizes = dict(nx=nx, nu=nu, cs=n_cs, pf=n_pf, w=n_w, th=n_th, ref=n_ref, psig=n_psig, acc=n_acc, ns=ns)
         sizes |= {k: config[f"n_{k}"] for k in ("pp", "pm", "ph", "pref", "pc", "ps")}
-        config |= {f"W_{k}": W * v for k, v in sizes.items()} | {"W_2": 2 * W, "W_4": 4 * W, "W3_pf": 3 * W * n_pf}
-        config |= {f"W2_{k}": 2 * W * sizes[k] for k in ("th", "cs", "pf", "ref", "psig")}
+        config |= {f"W_{k}": W * v for k, v in sizes.items()} | {"W_2": 2 * W, "W3_pf": 3 * W * n_pf}
         path, wrap, prefix = _LANES_FILE, "aan.sim._lanes:lane_kernel", "aan_lanes"
     module = _cached_loop_module(kernels, config, bool(parallel), source=_loop_source(path), prefix=prefix,
                                  wrap=wrap)
