@@ -21,7 +21,7 @@ import numba as nb
 
 from aan.sim._pipeline import SimplifyCompiler
 from aan.sim._stack import stack_array
-from aan.sim.layout import D_F1, D_F2, D_G1, D_G2, D_KIN, D_KIN_REF, N_DYN
+from aan.sim.layout import D_F1, D_F2, D_G1, D_G2, D_KIN, D_KIN_REF, N_DYN, N_KIN
 from aan.sim.safety import (C_SENSOR_HOLD, C_STOPPED, hold_command, inside_workspace, limit_command, sensors_ok,
                             stop_command, stop_on_fault)
 from aan.sim.kernel import STATUS_DIVERGED, STATUS_OK, STATUS_OUT_OF_WORKSPACE, fill
@@ -32,7 +32,7 @@ _PIPE = {} if PARALLEL else {"pipeline_class": SimplifyCompiler}
 
 @nb.njit(cache=CACHE, inline="always", fastmath=_FM)
 def evaluate(t, trial, xs, pprev, pp, pm, shared, ph, pref, pc, pst, ps, u_last, budget, do_ctrl, new_t,
-             dx, u, cs, pout, w, dp, dm, r, th, counters):
+             dx, u, cs, pout, w, dp, dm, r, th, counters, rtab, ktab, k, slot):
     """One right-hand-side evaluation: patient, (controller + safety), plant, observer.
 
     All scratch arrays are stack arrays (no reference count), and no views of
@@ -43,6 +43,8 @@ def evaluate(t, trial, xs, pprev, pp, pm, shared, ph, pref, pc, pst, ps, u_last,
     (d[D_KIN_REF:], written by nothing else) are still stage 1's and are not evaluated again.
     Where the law runs and the robot has a fused kernel (``has_dk``), it gives the dynamics and the
     kinematics at the state from one set of trig.
+    With tables (``rtab``/``ktab`` of more than one row, see :func:`tabulate`), r and the kinematics at r are
+    read from row ``k`` and time ``slot`` (0: t_k, 1: t_k + dt/2, 2: t_k + dt) instead of evaluated.
     """
     if has_dk:
         # (a compile-time constant: a robot without the fused kernel compiles only the branch below)
@@ -60,18 +62,30 @@ def evaluate(t, trial, xs, pprev, pp, pm, shared, ph, pref, pc, pst, ps, u_last,
         if not shared:
             dynamics(pm, xs, dm)
     if new_t:
-        reference(pref, t, r)
+        if rtab.shape[0] > 1:
+            for j in range(n_ref):
+                r[j] = rtab[k, slot, j]
+        else:
+            reference(pref, t, r)
     if has_kin and do_ctrl:
         if shared:
             if not has_dk:
                 kinematics(pp, xs[0], xs[1], dp, D_KIN)
             if new_t:
-                kinematics(pp, r[0], r[1], dp, D_KIN_REF)
+                if ktab.shape[0] > 1:
+                    for j in range(N_KIN):
+                        dp[D_KIN_REF + j] = ktab[k, slot, j]
+                else:
+                    kinematics(pp, r[0], r[1], dp, D_KIN_REF)
         else:
             if not has_dk:
                 kinematics(pm, xs[0], xs[1], dm, D_KIN)
             if new_t:
-                kinematics(pm, r[0], r[1], dm, D_KIN_REF)
+                if ktab.shape[0] > 1:
+                    for j in range(N_KIN):
+                        dm[D_KIN_REF + j] = ktab[k, slot, j]
+                else:
+                    kinematics(pm, r[0], r[1], dm, D_KIN_REF)
     patient_torque(ph, t, trial, xs, r, th)
     if do_ctrl:
         if counters[C_STOPPED] == 0:
@@ -104,10 +118,37 @@ def accumulate(k, rec_every, b, sig, acc, rec, do_rec):
         for j in range(ns):
             rec[b, i, j] = sig[j]
 
+@nb.njit(cache=CACHE, inline="always", fastmath=_FM)
+def tabulate(pp, pm, shared, pref, dt, n_steps, rtab, ktab):
+    """The reference r (``rtab``) and, with a ``ktab`` of more than one row, the kinematics at r (``ktab``) at
+    every time the RK4 stages evaluate them: t_k = k·dt, t_k + dt/2 and t_k + dt, k = 0..n_steps, computed as
+    the stages compute them (so reading them is bit for bit evaluating them). For a reference row and a
+    kinematics row shared by the batch: the batch and every trial read one table."""
+    r = stack_array(n_ref)
+    d = stack_array(N_DYN)
+    for k in range(n_steps + 1):
+        t = k * dt
+        for slot in range(3):
+            ts = t if slot == 0 else t + (0.5 * dt if slot == 1 else dt)
+            reference(pref, ts, r)
+            for j in range(n_ref):
+                rtab[k, slot, j] = r[j]
+            if has_kin and ktab.shape[0] > 1:
+                if shared:
+                    kinematics(pp, r[0], r[1], d, D_KIN_REF)
+                else:
+                    kinematics(pm, r[0], r[1], d, D_KIN_REF)
+                for j in range(N_KIN):
+                    ktab[k, slot, j] = d[D_KIN_REF + j]
+
+
 @nb.njit(parallel=PARALLEL, cache=CACHE, fastmath=_FM, **_PIPE)
 def run_trial(x0, pp, pm, shared, ph, pref, pc, pst, ps, pw, prev, prev_step, cur, trial, dt, n_steps, ctrl_every,
-              rec_every, rec, sums, sumsq, final, counters, status, n_samples, x_end):
+              rec_every, rec, sums, sumsq, final, counters, status, n_samples, x_end, rtab, ktab, fill_tables):
     B = x0.shape[0]
+    if fill_tables and rtab.shape[0] > 1:
+        # one table for the batch and every trial (the engine asks for it once, where the rows are shared)
+        tabulate(pp[0], pm[0], shared[0], pref[0], dt, n_steps, rtab, ktab)
     do_rec = rec_every > 0
     # row strides: 1 for one row per robot, 0 for a single row shared by the batch
     s_pp = 1 if pp.shape[0] > 1 else 0
@@ -187,7 +228,8 @@ def run_trial(x0, pp, pm, shared, ph, pref, pc, pst, ps, pw, prev, prev_step, cu
                     ts = t + h
                     budget = h
                 evaluate(ts, fk, xs, pprev, ppb, pmb, shb, phb, prefb, pcb, pst, psb, u_last, budget,
-                         do_ctrl, st != 2, dx, u, cs, pout, w, dp, dm, r, th, cnt)
+                         do_ctrl, st != 2, dx, u, cs, pout, w, dp, dm, r, th, cnt, rtab, ktab, k,
+                         0 if st == 0 else (1 if st < 3 else 2))
                 o = st * nx
                 for j in range(nx):
                     kk[o + j] = dx[j]

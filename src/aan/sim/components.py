@@ -195,7 +195,16 @@ class PatientAdapter(ABC):
 
 
 class Reference(ABC):
-    """Desired joint trajectory q_d(t) with its first two derivatives."""
+    """Desired joint trajectory q_d(t) with its first two derivatives.
+
+    The kernel must depend on its row and t only (no state, no trial index): where the row is one for the batch,
+    the engine evaluates it once per run on the RK4 stages' times and every robot and trial reads that table
+    (bit for bit the same values). A reference that is cheaper to evaluate than to read (a constant) sets
+    :attr:`tabulate` False.
+    """
+
+    #: whether the engine may tabulate r on the stages' times (``aan.sim.engine._reference_tables``)
+    tabulate: bool = True
 
     @property
     @abstractmethod

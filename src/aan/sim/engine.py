@@ -21,6 +21,7 @@ from ..provenance import provenance
 from .components import Controller, Patient, Reference, TrialSummary, check_compatible, static_block
 from .kernel import (STATUS_RERUN, build_trial_kernel, dynamics_kin_none, kin_none, plant_signals_none,
                      task_signal_names)
+from .layout import N_KIN
 from .result import SimulationResult
 from .safety import C_STOPPED, COUNTER_NAMES, N_COUNTERS, SafetyConfig
 
@@ -29,6 +30,11 @@ from .safety import C_STOPPED, COUNTER_NAMES, N_COUNTERS, SafetyConfig
 PARALLEL_MIN_BATCH = 16
 #: ... or a run of at least this many robot-steps (on 2 cores the parallel loop saves ~0.4 s there)
 PARALLEL_MIN_WORK = 5_000_000
+
+#: The reference and its kinematics are tabulated once per run on the RK4 stages' times when their rows are
+#: shared by the batch (see :func:`_reference_tables`), up to this size (3 samples per step; 64 MB is ~230 000
+#: steps of a 2-DOF reference with kinematics); a longer trial evaluates them in the loop
+REFERENCE_TABLE_MAX_BYTES = 64 * 2**20
 
 #: Upper bound on trial_period / dt (1e8 steps is ~3 min of one robot; a larger count is a typo in dt).
 MAX_STEPS_PER_TRIAL = 100_000_000
@@ -392,9 +398,13 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
         n_samples = np.zeros(B, dtype=np.int64)
         x_end = np.zeros_like(xz)
         prev_step = 1 if prev.shape[1] > 1 else 0
+        if i == 0:
+            rtab, ktab = _reference_tables(robot, reference, controller, arrays, pm, shared, N,
+                                           B * options.trials, simd=options.simd)
         args = [xz, arrays["robot"], pm, shared, arrays["patient"], arrays["reference"], pc, pst, ps, pw, prev,
                 prev_step, cur, i, options.dt, N, options.control_every,
-                options.record_every if keep else 0, rec, sums, sumsq, final, counters, status, n_samples, x_end]
+                options.record_every if keep else 0, rec, sums, sumsq, final, counters, status, n_samples, x_end,
+                rtab, ktab, i == 0]
         if options.simd:
             rows = (bool(np.all(shared)),
                     (arrays["robot"].shape[1], pm.shape[1], arrays["patient"].shape[1], arrays["reference"].shape[1],
@@ -402,7 +412,7 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
                     tuple(a.shape[0] == 1 for a in (arrays["robot"], pm, arrays["patient"], arrays["reference"])))
             lanes, _ = trial_kernel(robot, patient, reference, controller, task=task, parallel=parallel,
                                     fastmath=options.fastmath, simd=rows)
-            lanes(*args)
+            lanes(*args[:_N_LANES_ARGS])
             _rerun_on_reference(run_trial, args, B)
         else:
             run_trial(*args)
@@ -449,6 +459,36 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
     )
 
 
+def _reference_tables(robot, reference, controller, arrays, pm, shared, n_steps: int, runs: int, *, simd: bool = False):
+    """``(rtab, ktab)`` for the trial loop: the reference r, and the kinematics at r where the controller needs
+    them, at every RK4 stage time of a trial, shape (n_steps + 1, 3, ·), filled by the loop's first trial.
+
+    The reference depends on its row and the phase t only, and t runs over the same grid in every trial, so
+    where the reference row is one for the batch (and, for ``ktab``, the row the kinematics read), one table
+    serves every robot and trial: reading it is bit for bit evaluating it (the loop fills it at the stages'
+    own times). Dummies (one row: evaluate in the loop) for a reference that says it is not worth it
+    (``Reference.tabulate``, e.g. a constant set-point), a per-robot reference row, a single robot's
+    single trial (nothing to share), a trial longer than :data:`REFERENCE_TABLE_MAX_BYTES` allows, or the
+    batch-vectorised loop (it evaluates r in its lanes)."""
+    none = np.zeros((1, 1, 1))
+    n_ref = 3 * robot.n_dof
+    kin, _ = kinematics_kernels(robot, controller)
+    has_kin = kin is not kin_none
+    width = n_ref + (N_KIN if has_kin else 0)
+    if (simd or runs < 2 or not getattr(reference, "tabulate", True) or arrays["reference"].shape[0] != 1
+            or (n_steps + 1) * 3 * width * 8 > REFERENCE_TABLE_MAX_BYTES):
+        return none, none
+    rtab = np.zeros((n_steps + 1, 3, n_ref))
+    # the kinematics at r read the plant's row where the model is the plant, else the model's
+    one_row = shared.shape[0] == 1 and (arrays["robot"] if shared[0] else pm).shape[0] == 1
+    ktab = np.zeros((n_steps + 1, 3, N_KIN)) if has_kin and one_row else none
+    return rtab, ktab
+
+
+#: the batch-vectorised loop's arguments: the reference loop's without the tables (``rtab``, ``ktab``,
+#: ``fill_tables``), which come last
+_N_LANES_ARGS = 26
+
 #: positions in the trial loop's arguments of the outputs that a re-run robot's trial rewrites, and of every
 #: argument with one row per robot (or a single row shared by the batch; never the static block or workspace)
 _OUT_ARGS = (12, 18, 19, 20, 21, 22, 23, 24, 25)
@@ -464,6 +504,8 @@ def _rerun_on_reference(run_trial, args: list, B: int) -> None:
         return
     sub = [a[bad] if j in _ROW_ARGS and a.shape[0] == B else a for j, a in enumerate(args)]
     sub[23] = np.zeros(bad.size, dtype=np.int64)
+    # the tables are dummies under simd (the lanes loop evaluates r): the re-run evaluates r too
+    sub[-1] = False
     run_trial(*sub)
     for j in _OUT_ARGS:
         if args[j].shape[0] == B:

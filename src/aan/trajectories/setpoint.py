@@ -21,6 +21,9 @@ def _setpoint(pref, t, r):
 class Setpoint(Reference):
     """q_d(t) ≡ q_goal [rad], q̇_d = q̈_d = 0."""
 
+    #: a constant is cheaper to write than to read from a table
+    tabulate = False
+
     def __init__(self, q_goal=(1.0, 0.0)):
         self.q_goal = vector("q_desired", q_goal, 2)
 
