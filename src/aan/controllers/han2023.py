@@ -188,13 +188,15 @@ def han_law(pc, pst, t, trial, x, oz, r, tau_meas, prof_prev, d, u, sig, pout, w
 def eta_rate(r) -> np.ndarray:
     """η of eq. (50): 0 for |r| ≤ 1, −0.2 for 1 < r ≤ 3, +0.2 for −3 ≤ r < −1, 2 for |r| > 3."""
     r = np.asarray(r, float)
-    return np.select([np.abs(r) <= 1.0, (r > 1.0) & (r <= 3.0), (r < -1.0) & (r >= -3.0)], [0.0, -0.2, 0.2], 2.0)
+    a = np.abs(r)
+    # (np.where, not np.select: this runs before every operation, and select costs ~15 µs on a few values)
+    return np.where(a <= 1.0, 0.0, np.where(a <= 3.0, np.where(r > 0.0, -0.2, 0.2), 2.0))
 
 
 def zeta_rate(r_v) -> np.ndarray:
     """ζ of eq. (51): 0 for 0.1 ≤ |r_v| ≤ 0.5, −0.2 above 0.5, +0.2 below 0.1."""
     a = np.abs(np.asarray(r_v, float))
-    return np.select([a > 0.5, a < 0.1], [-0.2, 0.2], 0.0)
+    return np.where(a > 0.5, -0.2, np.where(a < 0.1, 0.2, 0.0))
 
 
 @dataclass(frozen=True)

@@ -186,7 +186,7 @@ class ImpedanceHuman(Patient):
 
     def packed(self):
         task = self.task
-        q_rest = task.joint([0.0])[0][0]
+        q_rest = task.start_joint()
         d = task.target - task.start
         normal = np.array([-d[1], d[0]]) / np.linalg.norm(d)
         p = self.pulses

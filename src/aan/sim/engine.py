@@ -417,12 +417,15 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
         else:
             run_trial(*args)
         cnt = n_samples[:, None].astype(float)
-        # a diverging robot can overflow its running sums: keep every summary finite
-        big = np.finfo(float).max
-        mean = np.nan_to_num(sums / cnt, nan=0.0, posinf=big, neginf=-big)
-        rms = np.nan_to_num(np.sqrt(np.maximum(sumsq / cnt, 0.0)), nan=big, posinf=big)
+        mean = sums / cnt
+        rms = np.sqrt(np.maximum(sumsq / cnt, 0.0))
+        if not (np.isfinite(mean).all() and np.isfinite(rms).all()):
+            # a diverging robot can overflow its running sums: keep every summary finite
+            big = np.finfo(float).max
+            mean = np.nan_to_num(mean, nan=0.0, posinf=big, neginf=-big)
+            rms = np.nan_to_num(rms, nan=big, posinf=big)
         history.append(TrialSummary(i, names, mean, rms, final, x_end))
-        records.append({k: np.broadcast_to(np.asarray(v, float), (B,)).copy() for k, v in rec_vals.items()})
+        records.append({k: _per_robot(v, B) for k, v in rec_vals.items()})
         counters_all.append(counters)
         status_all.append(status)
         steps_all.append(n_samples)
@@ -457,6 +460,12 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
               "provenance": provenance(options=_options_json(options), safety=_safety_json(safety),
                                        robot=repr(robot), batch_size=B)},
     )
+
+
+def _per_robot(v, B: int) -> np.ndarray:
+    """A record's value as a fresh (B,) float array (a scalar is broadcast)."""
+    a = np.asarray(v, dtype=float)
+    return a.copy() if a.shape == (B,) else np.broadcast_to(a, (B,)).copy()
 
 
 def _reference_tables(robot, reference, controller, arrays, pm, shared, n_steps: int, runs: int, *, simd: bool = False):

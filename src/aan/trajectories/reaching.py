@@ -165,6 +165,7 @@ class RoundTripReaching(Reference):
         if np.linalg.norm(self.target - self.start) == 0:
             raise ConfigError("start and target must differ")
         self._table = self._tabulate()
+        self._q_start = self.joint([0.0])[0][0]
 
     def __repr__(self):
         return (f"RoundTripReaching(start={self.start.tolist()}, target={self.target.tolist()}, "
@@ -203,6 +204,10 @@ class RoundTripReaching(Reference):
                             -self.l1 * np.sin(a1) * w1 * w1 - self.l2 * np.sin(b) * wb * wb], axis=-1)
         qdd = np.linalg.solve(J, (a - Jdot_qd)[..., None])[..., 0]
         return q, qd, qdd
+
+    def start_joint(self) -> np.ndarray:
+        """q_d(0) [rad], (2,): the joint posture at A (``joint([0.0])``, computed once)."""
+        return self._q_start.copy()
 
     def _tabulate(self):
         n = int(round(self.period / self.table_step)) + 1
