@@ -123,10 +123,11 @@ def tabulate(pp, pm, shared, pref, dt, n_steps, rtab, ktab):
     """The reference r (``rtab``) and, with a ``ktab`` of more than one row, the kinematics at r (``ktab``) at
     every time the RK4 stages evaluate them: t_k = k·dt, t_k + dt/2 and t_k + dt, k = 0..n_steps, computed as
     the stages compute them (so reading them is bit for bit evaluating them). For a reference row and a
-    kinematics row shared by the batch: the batch and every trial read one table."""
-    r = stack_array(n_ref)
-    d = stack_array(N_DYN)
-    for k in range(n_steps + 1):
+    kinematics row shared by the batch: the batch and every trial read one table. The times are independent:
+    the parallel build fills them on every core (a single robot's first trial waits for it)."""
+    for k in nb.prange(n_steps + 1):
+        r = stack_array(n_ref)
+        d = stack_array(N_DYN)
         t = k * dt
         for slot in range(3):
             ts = t if slot == 0 else t + (0.5 * dt if slot == 1 else dt)
