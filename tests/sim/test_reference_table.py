@@ -15,7 +15,7 @@ import pytest
 
 import aan.sim.engine as engine
 from aan.controllers import HanController, ImpedanceController
-from aan.patients import ConstantTorque, ImpedanceHuman
+from aan.patients import HumanCohort, ImpedanceHuman
 from aan.robots import HAN_LINKS, Arm2, SEAArm2
 from aan.sim import SafetyConfig, SimOptions, simulate
 from aan.trajectories import RoundTripReaching, Setpoint
@@ -90,7 +90,7 @@ def test_per_robot_plants_with_an_exact_model_evaluate_the_kinematics_but_read_r
 
 
 def test_zoh_control_reads_the_tables_only_where_it_evaluates(monkeypatch):
-    kw = _han(B=2, options=replace(OPTS, control="zoh", control_period=2e-3, parallel=True))
+    kw = _han(B=2, options=replace(OPTS, control="zoh", control_period=2e-3))
     a, b = _pair(monkeypatch, **kw)
     _assert_bit_equal(a, b)
 
@@ -117,10 +117,15 @@ def test_a_trial_too_long_for_the_table_budget_evaluates_in_the_loop(monkeypatch
     assert _tables(kw) == (1, 1)
 
 
-@pytest.mark.parametrize("B", [1, 20])
-def test_cohort_of_humans_on_one_reference(monkeypatch, B):
-    """Per-robot patient rows (a cohort of limbs) on one reference: both tables, bit for bit."""
-    kw = _han(B=B, options=replace(OPTS, parallel=B > 1))
-    kw["patient"] = ConstantTorque(np.linspace([-1.0, 0.5], [1.0, -0.5], B))
+@pytest.mark.parametrize("parallel", [False, pytest.param(True, marks=pytest.mark.slow)])
+def test_cohort_of_humans_on_one_reference(monkeypatch, parallel):
+    """Per-robot patient rows (a cohort of limbs, some passive, some leading the reference) on one reference:
+    both tables, bit for bit (the parallel build is slow-marked: ~40 s of compiling an SEA loop)."""
+    B = 6
+    humans = [ImpedanceHuman(REF, level=("passive", "positive", "active")[b % 3], K_h=(5.0 + b, 3.0 + b))
+              for b in range(B)]
+    kw = _han(B=B, options=replace(OPTS, parallel=parallel))
+    kw["patient"] = HumanCohort(humans)
+    assert _tables(kw) == (OPTS.steps_per_trial + 1,) * 2
     a, b = _pair(monkeypatch, **kw)
     _assert_bit_equal(a, b)

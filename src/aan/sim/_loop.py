@@ -43,7 +43,7 @@ def evaluate(t, trial, xs, pprev, pp, pm, shared, ph, pref, pc, pst, ps, u_last,
     (d[D_KIN_REF:], written by nothing else) are still stage 1's and are not evaluated again.
     Where the law runs and the robot has a fused kernel (``has_dk``), it gives the dynamics and the
     kinematics at the state from one set of trig.
-    With tables (``rtab``/``ktab`` of more than one row, see :func:`tabulate`), r and the kinematics at r are
+    With tables (``rtab``/``ktab`` of more than one row, filled by :mod:`aan.sim._tabulate`), r and the kinematics at r are
     read from row ``k`` and time ``slot`` (0: t_k, 1: t_k + dt/2, 2: t_k + dt) instead of evaluated.
     """
     if has_dk:
@@ -118,38 +118,10 @@ def accumulate(k, rec_every, b, sig, acc, rec, do_rec):
         for j in range(ns):
             rec[b, i, j] = sig[j]
 
-@nb.njit(cache=CACHE, inline="always", fastmath=_FM)
-def tabulate(pp, pm, shared, pref, dt, n_steps, rtab, ktab):
-    """The reference r (``rtab``) and, with a ``ktab`` of more than one row, the kinematics at r (``ktab``) at
-    every time the RK4 stages evaluate them: t_k = k·dt, t_k + dt/2 and t_k + dt, k = 0..n_steps, computed as
-    the stages compute them (so reading them is bit for bit evaluating them). For a reference row and a
-    kinematics row shared by the batch: the batch and every trial read one table. The times are independent:
-    the parallel build fills them on every core (a single robot's first trial waits for it)."""
-    for k in nb.prange(n_steps + 1):
-        r = stack_array(n_ref)
-        d = stack_array(N_DYN)
-        t = k * dt
-        for slot in range(3):
-            ts = t if slot == 0 else t + (0.5 * dt if slot == 1 else dt)
-            reference(pref, ts, r)
-            for j in range(n_ref):
-                rtab[k, slot, j] = r[j]
-            if has_kin and ktab.shape[0] > 1:
-                if shared:
-                    kinematics(pp, r[0], r[1], d, D_KIN_REF)
-                else:
-                    kinematics(pm, r[0], r[1], d, D_KIN_REF)
-                for j in range(N_KIN):
-                    ktab[k, slot, j] = d[D_KIN_REF + j]
-
-
 @nb.njit(parallel=PARALLEL, cache=CACHE, fastmath=_FM, **_PIPE)
 def run_trial(x0, pp, pm, shared, ph, pref, pc, pst, ps, pw, prev, prev_step, cur, trial, dt, n_steps, ctrl_every,
-              rec_every, rec, sums, sumsq, final, counters, status, n_samples, x_end, rtab, ktab, fill_tables):
+              rec_every, rec, sums, sumsq, final, counters, status, n_samples, x_end, rtab, ktab):
     B = x0.shape[0]
-    if fill_tables and rtab.shape[0] > 1:
-        # one table for the batch and every trial (the engine asks for it once, where the rows are shared)
-        tabulate(pp[0], pm[0], shared[0], pref[0], dt, n_steps, rtab, ktab)
     do_rec = rec_every > 0
     # row strides: 1 for one row per robot, 0 for a single row shared by the batch
     s_pp = 1 if pp.shape[0] > 1 else 0

@@ -19,8 +19,8 @@ import numpy as np
 from .._validate import ConfigError, choice, positive
 from ..provenance import provenance
 from .components import Controller, Patient, Reference, TrialSummary, check_compatible, static_block
-from .kernel import (STATUS_RERUN, build_trial_kernel, dynamics_kin_none, kin_none, plant_signals_none,
-                     task_signal_names)
+from .kernel import (STATUS_RERUN, build_tabulator, build_trial_kernel, dynamics_kin_none, kin_none,
+                     plant_signals_none, task_signal_names)
 from .layout import N_KIN
 from .result import SimulationResult
 from .safety import C_STOPPED, COUNTER_NAMES, N_COUNTERS, SafetyConfig
@@ -400,11 +400,12 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
         prev_step = 1 if prev.shape[1] > 1 else 0
         if i == 0:
             rtab, ktab = _reference_tables(robot, reference, controller, arrays, pm, shared, N,
-                                           B * options.trials, simd=options.simd)
+                                           B * options.trials, simd=options.simd, fastmath=options.fastmath,
+                                           dt=options.dt)
         args = [xz, arrays["robot"], pm, shared, arrays["patient"], arrays["reference"], pc, pst, ps, pw, prev,
                 prev_step, cur, i, options.dt, N, options.control_every,
                 options.record_every if keep else 0, rec, sums, sumsq, final, counters, status, n_samples, x_end,
-                rtab, ktab, i == 0]
+                rtab, ktab]
         if options.simd:
             rows = (bool(np.all(shared)),
                     (arrays["robot"].shape[1], pm.shape[1], arrays["patient"].shape[1], arrays["reference"].shape[1],
@@ -468,14 +469,16 @@ def _per_robot(v, B: int) -> np.ndarray:
     return a.copy() if a.shape == (B,) else np.broadcast_to(a, (B,)).copy()
 
 
-def _reference_tables(robot, reference, controller, arrays, pm, shared, n_steps: int, runs: int, *, simd: bool = False):
+def _reference_tables(robot, reference, controller, arrays, pm, shared, n_steps: int, runs: int, *,
+                      simd: bool = False, fastmath: bool = False, dt: float | None = None):
     """``(rtab, ktab)`` for the trial loop: the reference r, and the kinematics at r where the controller needs
-    them, at every RK4 stage time of a trial, shape (n_steps + 1, 3, ·), filled by the loop's first trial.
+    them, at every RK4 stage time of a trial, shape (n_steps + 1, 3, ·), filled here (by
+    :func:`~aan.sim.kernel.build_tabulator`'s kernel) when ``dt`` is given.
 
     The reference depends on its row and the phase t only, and t runs over the same grid in every trial, so
     where the reference row is one for the batch (and, for ``ktab``, the row the kinematics read), one table
     serves every robot and trial: reading it is bit for bit evaluating it (the loop fills it at the stages'
-    own times). Dummies (one row: evaluate in the loop) for a reference that says it is not worth it
+    own times; in the strict build, which every reproduction uses). Dummies (one row: evaluate in the loop) for a reference that says it is not worth it
     (``Reference.tabulate``, e.g. a constant set-point), a per-robot reference row, a single robot's
     single trial (nothing to share), a trial longer than :data:`REFERENCE_TABLE_MAX_BYTES` allows, or the
     batch-vectorised loop (it evaluates r in its lanes)."""
@@ -491,11 +494,16 @@ def _reference_tables(robot, reference, controller, arrays, pm, shared, n_steps:
     # the kinematics at r read the plant's row where the model is the plant, else the model's
     one_row = shared.shape[0] == 1 and (arrays["robot"] if shared[0] else pm).shape[0] == 1
     ktab = np.zeros((n_steps + 1, 3, N_KIN)) if has_kin and one_row else none
+    if dt is not None:
+        tabulate = build_tabulator(reference.kernel, kin if ktab.shape[0] > 1 else kin_none, robot.n_dof,
+                                   fastmath=fastmath)
+        tabulate(arrays["robot"][0], pm[0], bool(shared[0]), arrays["reference"][0], float(dt), int(n_steps),
+                 rtab, ktab)
     return rtab, ktab
 
 
-#: the batch-vectorised loop's arguments: the reference loop's without the tables (``rtab``, ``ktab``,
-#: ``fill_tables``), which come last
+#: the batch-vectorised loop's arguments: the reference loop's without the tables (``rtab``, ``ktab``), which
+#: come last
 _N_LANES_ARGS = 26
 
 #: positions in the trial loop's arguments of the outputs that a re-run robot's trial rewrites, and of every
@@ -513,8 +521,6 @@ def _rerun_on_reference(run_trial, args: list, B: int) -> None:
         return
     sub = [a[bad] if j in _ROW_ARGS and a.shape[0] == B else a for j, a in enumerate(args)]
     sub[23] = np.zeros(bad.size, dtype=np.int64)
-    # the tables are dummies under simd (the lanes loop evaluates r): the re-run evaluates r too
-    sub[-1] = False
     run_trial(*sub)
     for j in _OUT_ARGS:
         if args[j].shape[0] == B:

@@ -111,6 +111,8 @@ def plant_signals_none(p, x, u, d, out):
 _LOOP_FILE = str(Path(__file__).with_name("_loop.py"))
 #: the batch-vectorised loop's source (:mod:`aan.sim._loop_lanes`)
 _LANES_FILE = str(Path(__file__).with_name("_loop_lanes.py"))
+#: the reference table's source (:mod:`aan.sim._tabulate`)
+_TABLE_FILE = str(Path(__file__).with_name("_tabulate.py"))
 
 
 @functools.lru_cache(maxsize=None)
@@ -325,3 +327,20 @@ def build_trial_kernel(dynamics, plant_deriv, patient_torque, reference, ctrl_la
     g = {"__name__": "aan.sim._loop_exec", **kernels, **config, "CACHE": False, "PARALLEL": bool(parallel)}
     exec(compile(_loop_source(path), path, "exec"), g)
     return g["run_trial"], ns
+
+
+@functools.lru_cache(maxsize=None)
+def build_tabulator(reference, kinematics, n_dof: int, fastmath: bool = False):
+    """The compiled ``tabulate(pp, pm, shared, pref, dt, n_steps, rtab, ktab)`` of :mod:`aan.sim._tabulate` for
+    this reference kernel and kinematics kernel (``kin_none``: r only), cached like the trial loop (a generated
+    module, prefix ``aan_reftab``). ``fastmath`` as the loop's, so that its table is what that loop's stages
+    would evaluate."""
+    config = dict(n_ref=3 * int(n_dof), has_kin=kinematics is not kin_none,
+                  FASTMATH=FASTMATH_FLAGS if fastmath else ())
+    kernels = dict(reference=reference, kinematics=kinematics)
+    module = _cached_loop_module(kernels, config, False, source=_loop_source(_TABLE_FILE), prefix="aan_reftab")
+    if module is not None:
+        return module.tabulate
+    g = {"__name__": "aan.sim._tabulate_exec", **kernels, **config, "CACHE": False}
+    exec(compile(_loop_source(_TABLE_FILE), _TABLE_FILE, "exec"), g)
+    return g["tabulate"]
