@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -116,7 +117,10 @@ def realtime(scenario_id: str, sets: dict, *, faults=(), period: float | None = 
         if plan.needs_proxy:
             proxy = FaultyProxy(target=("127.0.0.1", dp.port), host_to_device=plan.host_to_device or None,
                                 device_to_host=plan.device_to_host or None)
-            proxy.start()
+            # the fault windows count from the run's start (Runner's on_start rebases them); before it, in the
+            # HELLO/INFO handshake, none applies: a slow device start (a cold compile on a loaded machine) must
+            # not meet a window meant for the run (a loss from 0.4 s once ate every INFO)
+            proxy.start(t0=math.inf)
             url = f"udp://127.0.0.1:{proxy.port}"
         dev = UdpDevice(url, timeout=5.0)
         try:
