@@ -89,7 +89,9 @@ def test_per_robot_plants_with_an_exact_model_evaluate_the_kinematics_but_read_r
     _assert_bit_equal(a, b)
 
 
+@pytest.mark.slow
 def test_zoh_control_reads_the_tables_only_where_it_evaluates(monkeypatch):
+    """(slow: ~19 s of compiling a zoh SEA loop that no other CI test needs)"""
     kw = _han(B=2, options=replace(OPTS, control="zoh", control_period=2e-3))
     a, b = _pair(monkeypatch, **kw)
     _assert_bit_equal(a, b)
