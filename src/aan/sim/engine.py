@@ -477,8 +477,10 @@ def _reference_tables(robot, reference, controller, arrays, pm, shared, n_steps:
 
     The reference depends on its row and the phase t only, and t runs over the same grid in every trial, so
     where the reference row is one for the batch (and, for ``ktab``, the row the kinematics read), one table
-    serves every robot and trial: reading it is bit for bit evaluating it (the loop fills it at the stages'
-    own times; in the strict build, which every reproduction uses). Dummies (one row: evaluate in the loop) for a reference that says it is not worth it
+    serves every robot and trial. It is filled at the stages' own times by the same kernels, so reading it is
+    bit for bit evaluating them in the strict build, which every reproduction uses.
+
+    Dummies (one row: evaluate in the loop) for a reference that says it is not worth it
     (``Reference.tabulate``, e.g. a constant set-point), a per-robot reference row, a single robot's
     single trial (nothing to share), a trial longer than :data:`REFERENCE_TABLE_MAX_BYTES` allows, or the
     batch-vectorised loop (it evaluates r in its lanes)."""
