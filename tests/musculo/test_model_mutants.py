@@ -181,7 +181,7 @@ def test_shape_checks():
 
 
 def test_packed_muscles_layout():
-    """Header [M, γ, k_PE, ε0, A_f, f_len, mode, scale], then [F0, l0, l_ts, h, v_max, φ0] per muscle."""
+    """Header [M, γ, k_PE, ε0, A_f, f_len, mode, scale], then the columns F0, l0, l_ts, h, v_max, φ0 (M each)."""
     assert MUSCLE_HEADER == 8 and MUSCLE_STRIDE == 6
     k = PARAMS.constants
     for mode, code in (("fibre", 0), ("joint", 1), ("none", 2)):
@@ -189,8 +189,8 @@ def test_packed_muscles_layout():
         pm = _model(mode, 1.7).packed_muscles()
         assert pm.shape == (8 + 6 * 7,)
         np.testing.assert_array_equal(pm[:8], [7, 0.5, 4.5, 0.55, 0.3, 1.5, code, 1.7])
-        rows = pm[8:].reshape(7, 6)
-        np.testing.assert_allclose(rows, np.column_stack([PARAMS.F0, PARAMS.l0, PARAMS.l_ts,
+        cols = pm[8:].reshape(6, 7)  # structure of arrays
+        np.testing.assert_allclose(cols.T, np.column_stack([PARAMS.F0, PARAMS.l0, PARAMS.l_ts,
                                                           PARAMS.l0 * np.sin(PARAMS.phi0), 9.0 * PARAMS.l0,
                                                           PARAMS.phi0]), rtol=1e-15)
     assert k.gamma == 0.5
@@ -343,3 +343,74 @@ def test_dual_newton_converges_for_a_tiny_target_without_falling_back():
     a, todo = _box_qp_dual(B, b * 1e-13, 3.0, 0.4)
     assert todo.size == 0
     assert np.all((a >= 0) & (a <= 0.4))
+
+
+def _scalar_reference(pg, pm, q_hip, q_knee, qd_hip, qd_knee, act, alpha, tau, l_, r_):
+    """The torque muscle by muscle from :func:`aan.musculo.hill.nb_mtu_force_parts` (the kernel's arithmetic
+    before it was split into passes): F = α (a F_a + p F_p), p = 1 for ``passive="fibre"``, else 0."""
+    from aan.musculo.geometry import geometry_eval_split
+    from aan.musculo.passive import nb_riener_edrich_1999
+    geometry_eval_split(pg, q_hip, q_knee, l_, r_)
+    M, mode = int(pm[0]), int(pm[6])
+    t0 = t1 = 0.0
+    for m in range(M):
+        F0, l0, lts, h, vmax = (pm[MUSCLE_HEADER + f * M + m] for f in range(5))
+        fa, fp = hill.nb_mtu_force_parts(l_[m], r_[m] * qd_hip + r_[M + m] * qd_knee, F0, l0, lts, h, vmax,
+                                         *pm[1:6])
+        F = alpha * (act[m] * fa + (1.0 * fp if mode == 0 else 0.0))
+        t0 -= F * r_[m]
+        t1 -= F * r_[M + m]
+    if mode == 1:
+        mh, mk = nb_riener_edrich_1999(q_hip, q_knee, 0.0)
+        t0 += pm[7] * mh
+        t1 += pm[7] * mk
+    tau[0], tau[1] = t0, t1
+
+
+@pytest.mark.parametrize("mode", PASSIVE_MODES)
+def test_vectorised_kernel_is_the_scalar_arithmetic_bit_for_bit(mode):
+    """Oracle: the per-muscle scalar Hill kernels. The compiled loop (``error_model="numpy"``, as the trial loops
+    are compiled, so the first pass vectorises) must give the same bits on states that visit every branch: slack
+    tendons (l_mt < l_ts), a zero-thickness muscle at zero fibre length (l_m below the floor), shortening beyond
+    v_max, shortening, lengthening, and fibres above and below l0."""
+    import numba as nb
+
+    @nb.njit(error_model="numpy")
+    def compiled(pg, pm, Q, QD, A, alpha, out):
+        tau = np.empty(2)
+        l_ = np.empty(64)
+        r_ = np.empty(128)
+        for k in range(Q.shape[0]):
+            muscle_torque(pg, pm, Q[k, 0], Q[k, 1], QD[k, 0], QD[k, 1], A[k], alpha, tau, l_, r_)
+            out[k, 0] = tau[0]
+            out[k, 1] = tau[1]
+
+    rng = np.random.default_rng(11)
+    T = 400
+    q = np.column_stack([rng.uniform(-0.6, 1.2, T), rng.uniform(0.0, 1.6, T)])
+    qd = rng.normal(0.0, 1.0, (T, 2)) * rng.choice([0.1, 3.0, 60.0], (T, 1))  # from slow to beyond v_max
+    a = rng.uniform(0.0, 1.0, (T, len(NAMES)))
+    # slack tendons for some muscles; muscle 3 has no pennation thickness (h = 0)
+    l_ts = PARAMS.l_ts * np.array([1, 1, 1.6, 1, 1, 1.3, 1])
+    l_ts[3] = np.median(_analytic(q)[0][:, 3])  # muscle 3's tendon is slack in half of the states
+    params = MuscleParameters(NAMES, PARAMS.F0, PARAMS.l0, l_ts, np.where(np.arange(7) == 3, 0.0, PARAMS.phi0),
+                              PARAMS.constants)
+    model = MuscleModel(GEOM, params, channels=CHANNELS, passive=mode, passive_scale=1.3)
+    pg, pm = model.packed_geometry(), model.packed_muscles()
+    got = np.empty((T, 2))
+    compiled(pg, pm, q, qd, a, 0.8, got)
+    want = np.empty((T, 2))
+    tau, l_, r_ = np.empty(2), np.empty(7), np.empty(14)
+    for k in range(T):
+        _scalar_reference(pg, pm, q[k, 0], q[k, 1], qd[k, 0], qd[k, 1], a[k], 0.8, tau, l_, r_)
+        want[k] = tau
+    np.testing.assert_array_equal(got, want)
+    # the states did visit the branches
+    l_all, r_all, ldot = model.state(q, qd)
+    x = l_all - params.l_ts
+    assert (x < 0).any() and (x > 0).any()
+    lm, c, vm = hill.fibre(l_all, ldot, params.l_ts, params.thickness)
+    v = vm / params.vmax
+    assert (v <= -1).any() and ((v > -1) & (v <= 0)).any() and (v > 0).any()
+    assert (lm / params.l0 > 1).any() and (lm / params.l0 <= 1).any()
+    assert (lm[:, 3] <= 1e-12).any()

@@ -558,8 +558,15 @@ class XuController(Controller):
         return np.concatenate([table] + shapes)
 
     def static_packed(self) -> np.ndarray:
-        """Windows, shapes and the estimator's block (muscle tables), shared by the batch."""
-        return np.concatenate([self._windows, self.estimate.packed()])
+        """Windows, shapes and the estimator's block (muscle tables), shared by the batch.
+
+        Kept while the windows and the estimator's block are the same arrays: the block holds the muscle tables
+        (about 2.7 MB for a subject), and copying it cost ~2 ms of every ``simulate`` call."""
+        est = self.estimate.packed()
+        kept = getattr(self, "_static_kept", None)
+        if kept is None or kept[0] is not self._windows or kept[1] is not est:
+            kept = self._static_kept = (self._windows, est, np.concatenate([self._windows, est]))
+        return kept[2]
 
     def base_params(self) -> np.ndarray:
         g = self.gains
@@ -577,8 +584,15 @@ class XuController(Controller):
         return head
 
     def mean_required(self, dt: float = 1e-3) -> np.ndarray:
-        """Trial mean of |τ_req| per joint [N m] (the denominator of u_i)."""
-        t = np.arange(0.0, self.task_period + 0.5 * dt, dt)
-        return np.mean(np.abs(self.required_torque(t)), axis=0)
+        """Trial mean of |τ_req| per joint [N m] (the denominator of u_i).
+
+        Kept for the same ``required_torque``, task period and ``dt`` (evaluating the reference's splines cost
+        ~4 ms of every ``simulate`` call)."""
+        key = (self.required_torque, self.task_period, float(dt))
+        kept = getattr(self, "_required_kept", None)
+        if kept is None or kept[0][0] is not key[0] or kept[0][1:] != key[1:]:
+            t = np.arange(0.0, self.task_period + 0.5 * dt, dt)
+            kept = self._required_kept = (key, np.mean(np.abs(self.required_torque(t)), axis=0))
+        return kept[1].copy()
 
 

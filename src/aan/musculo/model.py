@@ -31,15 +31,19 @@ Passive torque (``passive``)
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 from scipy.optimize import lsq_linear
 
 from .._validate import ConfigError, choice, finite, positive
+from ..sim._stack import stack_array
 from ..sim.layout import Layout
 from .channels import CHANNELS, channel_matrix
-from .geometry import MuscleGeometry, geometry_eval, geometry_eval_split, load_geometry
-from .hill import mtu_force_parts, nb_mtu_force_active, nb_mtu_force_parts
+from .geometry import (MAX_GEOMETRY_MUSCLES, MuscleGeometry, geometry_eval, geometry_eval_split,
+                       load_geometry)
+from .hill import _TINY, mtu_force_parts
 from .parameters import MuscleParameters
 from .passive import nb_riener_edrich_1999, riener_edrich_1999
 
@@ -79,8 +83,9 @@ def muscle_torque(pg, pm, q_hip, q_knee, qd_hip, qd_knee, act, alpha, tau_out, l
     pm : (Q,) float64
         Packed muscles (:meth:`MuscleModel.packed_muscles`): header
         ``[M, γ, k_PE, ε0, A_f, f_len, passive mode, passive scale]`` (``MUSCLE_HEADER`` = 8;
-        mode = index in :data:`PASSIVE_MODES`), then per muscle m
-        at ``8 + 6 m``: ``[F0 [N], l0 [m], l_ts [m], h = l0 sin φ0 [m], v_max [m/s], φ0 [rad]]``.
+        mode = index in :data:`PASSIVE_MODES`), then the parameters as columns over the muscles
+        (structure of arrays): parameter f of muscle m at ``8 + f M + m``, f in the order
+        ``[F0 [N], l0 [m], l_ts [m], h = l0 sin φ0 [m], v_max [m/s], φ0 [rad]]`` (:data:`ROW`).
     q_hip, q_knee, qd_hip, qd_knee : float
         Joint angles [rad] and velocities [rad/s], flexion positive.
     act : (M,) float64
@@ -92,33 +97,82 @@ def muscle_torque(pg, pm, q_hip, q_knee, qd_hip, qd_knee, act, alpha, tau_out, l
     l_scr : (M,) float64, r_scr : (2 M,) float64
         Scratch for the geometry (overwritten: l_mt [m], moment arms [m], hip then knee:
         :func:`aan.musculo.geometry.geometry_eval_split`).
+
+    Notes
+    -----
+    Each muscle's force is the arithmetic of :func:`aan.musculo.hill.nb_mtu_force_parts`, operation for
+    operation (so the same number, bit for bit; tested), written as three passes over the muscles so that
+    the compiler can vectorise two of them:
+
+    1. the fibre state, f_V and the exponent of f_L, branch-free (each branch's value is computed and the
+       right one selected), over parameter columns;
+    2. the exponentials (``exp``, and ``expm1`` for the fibres' passive force), one call per muscle: no
+       vector ``exp`` is available to numba (it has had no SVML since 0.62);
+    3. the forces, then the two torque sums in muscle order (a sequential sum, as before).
+
+    The first pass vectorises only where the compiled caller uses ``error_model="numpy"``, as the
+    simulator's trial loops do: with numba's default error model every division checks for a zero divisor.
     """
     geometry_eval_split(pg, q_hip, q_knee, l_scr, r_scr)
     M = int(pm[H_M])
+    Mu = np.uint64(M)  # unsigned indices: no negative-index wraparound, so the loops vectorise
     gamma = pm[H_GAMMA]
     k_pe = pm[H_KPE]
     eps0 = pm[H_EPS0]
     A_f = pm[H_AF]
     f_len = pm[H_FLEN]
     mode = int(pm[H_PASSIVE])
-    fibre_passive = 1.0 if mode == 0 else 0.0
+    # f_V's lengthening constant, as nb_force_velocity computes it (c f_len ṽ = (c f_len) ṽ)
+    c_len = (2.0 + 2.0 / A_f) / (f_len - 1.0)
+    c_len_f = c_len * f_len
+    o_f0 = np.uint64(MUSCLE_HEADER + R_F0 * M)
+    o_l0 = np.uint64(MUSCLE_HEADER + R_L0 * M)
+    o_lts = np.uint64(MUSCLE_HEADER + R_LTS * M)
+    o_h = np.uint64(MUSCLE_HEADER + R_H * M)
+    o_vmax = np.uint64(MUSCLE_HEADER + R_VMAX * M)
+    e_act = stack_array(MAX_GEOMETRY_MUSCLES)  # exponent of f_L, then f_L, then the force
+    f_vel = stack_array(MAX_GEOMETRY_MUSCLES)
+    cos_p = stack_array(MAX_GEOMETRY_MUSCLES)
+    l_nrm = stack_array(MAX_GEOMETRY_MUSCLES)
+    for m in range(Mu):  # 1. fibre state (nb_fibre), f_V (nb_force_velocity), f_L's exponent
+        x = l_scr[m] - pm[o_lts + m]
+        x = 0.0 if x < 0.0 else x
+        h = pm[o_h + m]
+        lm = math.sqrt(x * x + h * h)
+        tiny = lm < _TINY
+        c = 0.0 if tiny else x / lm
+        vm = 0.0 if tiny else c * (r_scr[m] * qd_hip + r_scr[Mu + m] * qd_knee)
+        lm = _TINY if tiny else lm
+        ln = lm / pm[o_l0 + m]
+        d = ln - 1.0
+        e_act[m] = -d * d / gamma
+        v = vm / pm[o_vmax + m]
+        shorten = (1.0 + v) / (1.0 - v / A_f)
+        lengthen = (1.0 + c_len_f * v) / (1.0 + c_len * v)
+        f_vel[m] = 0.0 if v <= -1.0 else (shorten if v <= 0.0 else lengthen)
+        cos_p[m] = c
+        l_nrm[m] = ln
+    for m in range(Mu):  # 2. the exponentials (scalar calls)
+        e_act[m] = math.exp(e_act[m])
+    if mode == 0:
+        # F = α (a F_a + F_p), F_p = F0 f_PE c (nb_passive_force_length)
+        den = math.expm1(k_pe)
+        for m in range(Mu):
+            ln = l_nrm[m]
+            f_pe = 0.0 if ln <= 1.0 else math.expm1(k_pe * (ln - 1.0) / eps0) / den
+            fa = pm[o_f0 + m] * e_act[m] * f_vel[m] * cos_p[m]
+            fp = pm[o_f0 + m] * f_pe * cos_p[m]
+            e_act[m] = alpha * (act[m] * fa + 1.0 * fp)
+    else:
+        # no fibre passive force: skip its exponentials (F = α (a F_a + 0 · F_p), the same number)
+        for m in range(Mu):  # 3. the forces
+            fa = pm[o_f0 + m] * e_act[m] * f_vel[m] * cos_p[m]
+            e_act[m] = alpha * (act[m] * fa + 0.0)
     t0 = 0.0
     t1 = 0.0
-    for m in range(M):
-        o = MUSCLE_HEADER + MUSCLE_STRIDE * m
-        rh = r_scr[m]
-        rk = r_scr[M + m]
-        if mode == 0:
-            fa, fp = nb_mtu_force_parts(l_scr[m], rh * qd_hip + rk * qd_knee, pm[o + R_F0], pm[o + R_L0],
-                                        pm[o + R_LTS], pm[o + R_H], pm[o + R_VMAX], gamma, k_pe, eps0, A_f, f_len)
-            F = alpha * (act[m] * fa + fibre_passive * fp)
-        else:
-            # no fibre passive force: skip its exponentials (F = α (a F_a + 0 · F_p), the same number)
-            fa = nb_mtu_force_active(l_scr[m], rh * qd_hip + rk * qd_knee, pm[o + R_F0], pm[o + R_L0],
-                                     pm[o + R_LTS], pm[o + R_H], pm[o + R_VMAX], gamma, A_f, f_len)
-            F = alpha * (act[m] * fa + 0.0)
-        t0 -= F * rh
-        t1 -= F * rk
+    for m in range(Mu):  # the sums, in muscle order
+        t0 -= e_act[m] * r_scr[m]
+        t1 -= e_act[m] * r_scr[Mu + m]
     if mode == 1:
         mh, mk = nb_riener_edrich_1999(q_hip, q_knee, 0.0)
         t0 += pm[H_PASSIVE_SCALE] * mh
@@ -195,18 +249,19 @@ class MuscleModel:
         return self.geometry.packed()
 
     def packed_muscles(self) -> np.ndarray:
-        """Packed Hill parameters for :func:`muscle_torque` (layout in its docstring)."""
+        """Packed Hill parameters for :func:`muscle_torque`: the header, then one column of M values per
+        parameter of :data:`ROW` (structure of arrays; layout in :func:`muscle_torque`'s docstring)."""
         p, k = self.parameters, self.parameters.constants
         out = np.zeros(MUSCLE_HEADER + MUSCLE_STRIDE * p.n_muscles)
         for o, v in ((H_M, p.n_muscles), (H_GAMMA, k.gamma), (H_KPE, k.k_pe), (H_EPS0, k.eps0), (H_AF, k.A_f),
                      (H_FLEN, k.f_len), (H_PASSIVE, PASSIVE_MODES.index(self.passive)),
                      (H_PASSIVE_SCALE, self.passive_scale)):
             out[o] = v
-        rows = np.zeros((p.n_muscles, MUSCLE_STRIDE))
+        cols = np.zeros((MUSCLE_STRIDE, p.n_muscles))  # structure of arrays: one column per parameter
         for o, v in ((R_F0, p.F0), (R_L0, p.l0), (R_LTS, p.l_ts), (R_H, p.thickness), (R_VMAX, p.vmax),
                      (R_PHI0, p.phi0)):
-            rows[:, o] = v
-        out[MUSCLE_HEADER:] = rows.ravel()
+            cols[o] = v
+        out[MUSCLE_HEADER:] = cols.ravel()
         return out
 
     # ------------------------------------------------------------------ numpy API

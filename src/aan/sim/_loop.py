@@ -118,7 +118,7 @@ def accumulate(k, rec_every, b, sig, acc, rec, do_rec):
         for j in range(ns):
             rec[b, i, j] = sig[j]
 
-@nb.njit(parallel=PARALLEL, cache=CACHE, fastmath=_FM, **_PIPE)
+@nb.njit(parallel=PARALLEL, cache=CACHE, fastmath=_FM, error_model="numpy", **_PIPE)
 def run_trial(x0, pp, pm, shared, ph, pref, pc, pst, ps, pw, prev, prev_step, cur, trial, dt, n_steps, ctrl_every,
               rec_every, rec, sums, sumsq, final, counters, status, n_samples, x_end, rtab, ktab):
     B = x0.shape[0]

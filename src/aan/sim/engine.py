@@ -222,8 +222,13 @@ class Workspace:
 
 
 def _rows(a: np.ndarray, B: int) -> np.ndarray:
-    """A writable, C-contiguous (B, P) copy: the kernel's numba signature stays one and the same
-    (a read-only broadcast view would compile a second specialisation)."""
+    """A writable, C-contiguous float64 (B, P) array: the kernel's numba signature stays one and the same
+    (a read-only broadcast view would compile a second specialisation). ``a`` itself when it is one already
+    (the loop never writes its parameter rows; a muscle patient's row is 2.7 MB, and copying it cost ~1 ms a
+    call), otherwise a copy."""
+    if (a.ndim == 2 and a.shape[0] == B and a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable
+            and a.flags.aligned):
+        return a
     return np.array(np.broadcast_to(a, (B,) + a.shape[1:]), dtype=float, order="C", copy=True)
 
 
