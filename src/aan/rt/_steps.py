@@ -28,7 +28,7 @@ from aan.sim.layout import D_F1, D_F2, D_KIN, D_KIN_REF, N_DYN
 from aan.sim.safety import inside_workspace
 
 
-@nb.njit(cache=CACHE)
+@nb.njit(cache=CACHE, error_model="numpy")
 def control_law(xc, t, trial, pm, pref, pc, pst, tau_meas, pprev, dm, r, u, cs, pout, w):
     """u (raw), the law's signals cs and its profile sample pout at one control instant.
 
@@ -48,7 +48,7 @@ def control_law(xc, t, trial, pm, pref, pc, pst, tau_meas, pprev, dm, r, u, cs, 
     ctrl_law(pc, pst, t, trial, xc, nxp, r, tau_meas, pprev, dm, u, cs, pout, w)
 
 
-@nb.njit(cache=CACHE)
+@nb.njit(cache=CACHE, error_model="numpy")
 def observer_update(xc, pc, pst, u, dm, zd, w, hc):
     """x_c[nxp:] += hc · ż with the command u that left the supervisor and dm from ``control_law``."""
     if has_z:
@@ -57,7 +57,7 @@ def observer_update(xc, pc, pst, u, dm, zd, w, hc):
             xc[nxp + j] += hc * zd[nxp + j]
 
 
-@nb.njit(cache=CACHE)
+@nb.njit(cache=CACHE, error_model="numpy")
 def device_advance(x, u, k0, n_sub, dt, trial, pp, ph, pref, pw, th):
     """Advance the plant state x (nxp) by ``n_sub`` RK4 steps of dt from grid step k0 (t = k·dt) with u held.
 
@@ -113,7 +113,7 @@ def device_advance(x, u, k0, n_sub, dt, trial, pp, ph, pref, pw, th):
     return 0
 
 
-@nb.njit(cache=CACHE)
+@nb.njit(cache=CACHE, error_model="numpy")
 def patient_at(x, k, dt, trial, ph, pref, th):
     """The patient's output at grid step k for the plant state x (the first sample of a trial)."""
     r = stack_array(n_ref)

@@ -15,7 +15,7 @@ from aan.sim.layout import D_KIN_REF, N_DYN, N_KIN
 _FM = set(FASTMATH) if FASTMATH else False
 
 
-@nb.njit(cache=CACHE, fastmath=_FM)
+@nb.njit(cache=CACHE, fastmath=_FM, error_model="numpy")
 def tabulate(pp, pm, shared, pref, dt, n_steps, rtab, ktab):
     """The reference r into ``rtab`` and, with a ``ktab`` of more than one row, the kinematics at r into ``ktab``,
     at every time the RK4 stages evaluate them: t_k = k·dt, t_k + dt/2 and t_k + dt for k = 0..n_steps
