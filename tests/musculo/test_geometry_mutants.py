@@ -153,3 +153,41 @@ def test_kernel_at_the_lower_edge_where_the_cell_coordinate_rounds_below_one():
         np.testing.assert_allclose(r, rn, atol=1e-12)
     l, _ = _kernel(g, -0.5, -0.7)
     np.testing.assert_allclose(l, tab[1, 1, 0], atol=1e-12)
+
+
+def _many(n_muscles):
+    """A rough table of ``n_muscles`` muscles: muscle m's fields are ``_rough`` of m (the first 3 are NAMES')."""
+    qh, qk = np.meshgrid(GRID.hip_nodes(), GRID.knee_nodes(), indexing="ij")
+    tab = np.stack([np.stack([_rough(qh, qk, m, f) for m in range(n_muscles)], axis=-1) for f in range(3)], axis=2)
+    return MuscleGeometry(GRID, tuple(f"m{m}" for m in range(n_muscles)), tab)
+
+
+@pytest.mark.parametrize("n_muscles", [3, 16, 17, 20])
+def test_packed_stride_pads_small_geometries_and_both_evaluations_agree_bit_for_bit(n_muscles):
+    """Up to PAD_STRIDE muscles the table is packed with stride 16 (zeros after the last muscle) and evaluated by
+    loops of a compile-time length; above it, stride M and loops of a runtime length. Oracle: the same muscles
+    through the other path give the same bits (the sums are the same, in the same order), and both equal the
+    numpy evaluation; the kernel writes M entries only (a guard entry past them stays untouched)."""
+    from aan.musculo.geometry import G_STRIDE, GEOM_HEADER, PAD_STRIDE, packed_stride
+
+    g = _many(n_muscles)
+    S = packed_stride(n_muscles)
+    assert S == (PAD_STRIDE if n_muscles <= PAD_STRIDE else n_muscles)
+    packed = g.packed()
+    assert packed[G_STRIDE] == S and packed.size == GEOM_HEADER + GRID.n_hip * GRID.n_knee * 3 * S
+    table = packed[GEOM_HEADER:].reshape(GRID.n_hip, GRID.n_knee, 3, S)
+    np.testing.assert_array_equal(table[..., :n_muscles], g.table)
+    assert not table[..., n_muscles:].any()
+    other = _many(PAD_STRIDE + 4 if n_muscles <= PAD_STRIDE else 3)  # the other path
+    k = min(n_muscles, other.n_muscles)
+    for qh, qk in [(-0.37, 0.05), (0.13, 0.41), (0.59, 0.79), (0.0, 0.4)]:
+        l = np.full(n_muscles + 1, 7.0)
+        r = np.full(2 * n_muscles + 1, 7.0)
+        geometry_eval(packed, qh, qk, l, r)
+        assert l[-1] == 7.0 and r[-1] == 7.0
+        lo, ro = _kernel(other, qh, qk)
+        np.testing.assert_array_equal(l[:k], lo[:k])
+        np.testing.assert_array_equal(r[:2 * n_muscles].reshape(n_muscles, 2)[:k], ro[:k])
+        ln, rn = g.evaluate(qh, qk)
+        np.testing.assert_allclose(l[:n_muscles], ln, rtol=1e-13, atol=1e-14)
+        np.testing.assert_allclose(r[:2 * n_muscles].reshape(n_muscles, 2), rn, rtol=1e-13, atol=1e-14)

@@ -128,8 +128,18 @@ G_HIP_LO = GEOM.field("hip_lo", unit="rad")
 G_HIP_HI = GEOM.field("hip_hi", unit="rad")
 G_KNEE_LO = GEOM.field("knee_lo", unit="rad")
 G_KNEE_HI = GEOM.field("knee_hi", unit="rad")
-GEOM.field("reserved", 6, doc="zeros (keeps the table 16-aligned)")
+G_STRIDE = GEOM.field("stride", doc="entries per field and node: PAD_STRIDE for up to PAD_STRIDE muscles "
+                                     "(zero-padded), else n_muscles")
+GEOM.field("reserved", 5, doc="zeros (keeps the table 16-aligned)")
 GEOM_HEADER = GEOM.freeze().size
+#: a geometry of up to this many muscles is packed with this stride (zeros after the last muscle), so the
+#: compiled evaluation runs a loop of a compile-time length, which LLVM unrolls into vector registers
+PAD_STRIDE = 16
+
+
+def packed_stride(n_muscles: int) -> int:
+    """Entries per field and node in the packed table of ``n_muscles`` muscles (see :data:`PAD_STRIDE`)."""
+    return PAD_STRIDE if n_muscles <= PAD_STRIDE else int(n_muscles)
 _INSTALL_HINT = ("the Xu 2023 scenarios need the musculo extra to build the MyoLeg muscle geometry table: "
                  "pip install 'aan[musculo]' (from a checkout: .venv/bin/pip install -e '.[musculo]')")
 
@@ -457,10 +467,11 @@ def geometry_eval(packed, q_hip, q_knee, l_out, r_out):
     ----------
     packed : (P,) float64
         :meth:`MuscleGeometry.packed`: header ``[M, n_hip, n_knee, hip_0, knee_0, h,
-        hip_lo, hip_hi, knee_lo, knee_hi, 0...]`` (``GEOM_HEADER`` = 16 entries; hip_0,
-        knee_0 are the first (ghost) nodes, h the step [rad]), then the table at offset
-        16, node-major: entry ``16 + ((i * n_knee + j) * 3 + f) * M + m`` holds field
-        f ∈ {l_mt [m], ∂l/∂q_hip [m], ∂l/∂q_knee [m]} of muscle m at node (i, j).
+        hip_lo, hip_hi, knee_lo, knee_hi, S, 0...]`` (``GEOM_HEADER`` = 16 entries; hip_0,
+        knee_0 are the first (ghost) nodes, h the step [rad], S the stride
+        :func:`packed_stride` (M) ≥ M), then the table at offset
+        16, node-major: entry ``16 + ((i * n_knee + j) * 3 + f) * S + m`` holds field
+        f ∈ {l_mt [m], ∂l/∂q_hip [m], ∂l/∂q_knee [m]} of muscle m < M at node (i, j); entries m ≥ M are zeros.
     q_hip, q_knee : float
         Joint angles [rad]; clamped to the grid range (a NaN angle is read as the
         lower bound, so the kernel never returns NaN).
@@ -478,16 +489,40 @@ def geometry_eval(packed, q_hip, q_knee, l_out, r_out):
 
 
 @nb.njit(cache=True, inline="always")
-def geometry_eval_split(packed, q_hip, q_knee, l_out, r_out):
-    """:func:`geometry_eval` with the moment arms split by joint: ``r_out[m] = ∂l_m/∂q_hip``,
-    ``r_out[M + m] = ∂l_m/∂q_knee`` [m] (the same numbers; contiguous per joint, so the loop over muscles
-    vectorises: the muscle model's kernel uses this form)."""
-    M = int(packed[G_M])
-    nh = int(packed[G_NH])
-    nk = int(packed[G_NK])
-    h = packed[G_STEP]
-    i, tx = _cell(q_hip, packed[G_HIP0], h, packed[G_HIP_LO], packed[G_HIP_HI], nh)
-    j, ty = _cell(q_knee, packed[G_KNEE0], h, packed[G_KNEE_LO], packed[G_KNEE_HI], nk)
+def _sum_padded(packed, i, tx, j, ty, nk, M, l_out, r_out):
+    """The bicubic sums of a table packed with stride PAD_STRIDE: every loop has a compile-time length, so the
+    accumulators live in vector registers (1.85× the runtime-length loop for 14 muscles, the same sums)."""
+    S = PAD_STRIDE
+    Su = np.uint64(PAD_STRIDE)
+    al = stack_array(PAD_STRIDE)
+    ah = stack_array(PAD_STRIDE)
+    ak = stack_array(PAD_STRIDE)
+    wy = stack_array(4)
+    for m in range(Su):
+        al[m] = 0.0
+        ah[m] = 0.0
+        ak[m] = 0.0
+    for b in range(4):
+        wy[b] = _cr_weight(ty, b)
+    for a in range(4):
+        wa = _cr_weight(tx, a)
+        for b in range(4):
+            w = wa * wy[b]
+            base = np.uint64(GEOM_HEADER + ((i - 1 + a) * nk + (j - 1 + b)) * 3 * S)
+            for m in range(Su):
+                al[m] += w * packed[base + m]
+                ah[m] += w * packed[base + Su + m]
+                ak[m] += w * packed[base + np.uint64(2) * Su + m]
+    Mu = np.uint64(M)
+    for m in range(Mu):
+        l_out[m] = al[m]
+        r_out[m] = ah[m]
+        r_out[Mu + m] = ak[m]
+
+
+@nb.njit(cache=True, inline="always")
+def _sum_any(packed, i, tx, j, ty, nk, M, S, l_out, r_out):
+    """The bicubic sums of a table of any stride S ≥ M (a loop of runtime length)."""
     # accumulate on the stack, indexed by unsigned integers: numba then emits no negative-index wraparound
     # and LLVM vectorises the loops over muscles (1.75x; the same sums in the same order, bit for bit)
     al = stack_array(MAX_GEOMETRY_MUSCLES)
@@ -495,6 +530,7 @@ def geometry_eval_split(packed, q_hip, q_knee, l_out, r_out):
     ak = stack_array(MAX_GEOMETRY_MUSCLES)
     wy = stack_array(4)
     Mu = np.uint64(M)
+    Su = np.uint64(S)
     for m in range(Mu):
         al[m] = 0.0
         ah[m] = 0.0
@@ -505,15 +541,33 @@ def geometry_eval_split(packed, q_hip, q_knee, l_out, r_out):
         wa = _cr_weight(tx, a)
         for b in range(4):
             w = wa * wy[b]
-            base = np.uint64(GEOM_HEADER + ((i - 1 + a) * nk + (j - 1 + b)) * 3 * M)
+            base = np.uint64(GEOM_HEADER + ((i - 1 + a) * nk + (j - 1 + b)) * 3 * S)
             for m in range(Mu):
                 al[m] += w * packed[base + m]
-                ah[m] += w * packed[base + Mu + m]
-                ak[m] += w * packed[base + np.uint64(2) * Mu + m]
+                ah[m] += w * packed[base + Su + m]
+                ak[m] += w * packed[base + np.uint64(2) * Su + m]
     for m in range(Mu):
         l_out[m] = al[m]
         r_out[m] = ah[m]
         r_out[Mu + m] = ak[m]
+
+
+@nb.njit(cache=True, inline="always")
+def geometry_eval_split(packed, q_hip, q_knee, l_out, r_out):
+    """:func:`geometry_eval` with the moment arms split by joint: ``r_out[m] = ∂l_m/∂q_hip``,
+    ``r_out[M + m] = ∂l_m/∂q_knee`` [m] (the same numbers; contiguous per joint, so the loop over muscles
+    vectorises: the muscle model's kernel uses this form). Writes M entries of ``l_out`` and 2 M of ``r_out``."""
+    M = int(packed[G_M])
+    S = int(packed[G_STRIDE])
+    nh = int(packed[G_NH])
+    nk = int(packed[G_NK])
+    h = packed[G_STEP]
+    i, tx = _cell(q_hip, packed[G_HIP0], h, packed[G_HIP_LO], packed[G_HIP_HI], nh)
+    j, ty = _cell(q_knee, packed[G_KNEE0], h, packed[G_KNEE_LO], packed[G_KNEE_HI], nk)
+    if S == PAD_STRIDE:
+        _sum_padded(packed, i, tx, j, ty, nk, M, l_out, r_out)
+    else:
+        _sum_any(packed, i, tx, j, ty, nk, M, S, l_out, r_out)
 
 
 def _cr_weights_np(t):
@@ -556,13 +610,16 @@ class MuscleGeometry:
         tab.setflags(write=False)
         object.__setattr__(self, "table", tab)
         object.__setattr__(self, "muscles", tuple(self.muscles))
-        packed = np.zeros(GEOM_HEADER + tab.size)
+        S = packed_stride(M)
+        padded = np.zeros(shape[:3] + (S,))  # zeros after the last muscle (PAD_STRIDE)
+        padded[..., :M] = tab
+        packed = np.zeros(GEOM_HEADER + padded.size)
         g = self.grid
         for k, v in ((G_M, M), (G_NH, g.n_hip), (G_NK, g.n_knee), (G_HIP0, g.hip[0] - g.step),
                      (G_KNEE0, g.knee[0] - g.step), (G_STEP, g.step), (G_HIP_LO, g.hip[0]), (G_HIP_HI, g.hip[1]),
-                     (G_KNEE_LO, g.knee[0]), (G_KNEE_HI, g.knee[1])):
+                     (G_KNEE_LO, g.knee[0]), (G_KNEE_HI, g.knee[1]), (G_STRIDE, S)):
             packed[k] = v
-        packed[GEOM_HEADER:] = tab.ravel()
+        packed[GEOM_HEADER:] = padded.ravel()
         packed.setflags(write=False)
         object.__setattr__(self, "_packed", packed)
 

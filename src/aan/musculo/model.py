@@ -79,7 +79,8 @@ def muscle_torque(pg, pm, q_hip, q_knee, qd_hip, qd_knee, act, alpha, tau_out, l
     Parameters
     ----------
     pg : (P,) float64
-        Packed geometry (:meth:`MuscleGeometry.packed`, see :func:`geometry_eval`).
+        Packed geometry (:meth:`MuscleGeometry.packed`, see :func:`geometry_eval`; its table's stride is
+        :func:`aan.musculo.geometry.packed_stride`).
     pm : (Q,) float64
         Packed muscles (:meth:`MuscleModel.packed_muscles`): header
         ``[M, γ, k_PE, ε0, A_f, f_len, passive mode, passive scale]`` (``MUSCLE_HEADER`` = 8;

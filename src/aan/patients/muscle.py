@@ -20,7 +20,8 @@ Packed layout (patient row, and the estimator's block in the controller's static
 
     [dt, n, M, n_tasks, alpha, off_geometry, off_muscles, off_table, | geometry | muscles | table]
 
-with offsets relative to the block start.
+with offsets relative to the block start. The muscles are packed as columns (:meth:`MuscleModel.packed_muscles`)
+and the geometry with a padded stride (:func:`aan.musculo.geometry.packed_stride`).
 """
 
 from __future__ import annotations
