@@ -23,16 +23,25 @@ def test_dsj_of_a_minimum_jerk_movement_is_720():
     # exact for quintics), ∫q⃛² dt = 720 D²/T⁵ and q_max = D. For the quartic integrand the
     # trapezoidal rule's Euler–Maclaurin series ends: + h²/12·[f']₀¹ − h⁴/720·[f''']₀¹
     # = 7200 h² − 4320 h⁴ (h = 1/(n − 1)).
+    # Rounding: the jerk is within dj = 200 ε|D|/dt³ of the exact one (measured 30-170), so the DSJ is within
+    # T⁵/D² (2 dj ∫|q⃛| dt + dj² T) of the exact sum. That bound is what the DSJ is held to: at n = 2001
+    # (dt³ = 1e-9) it is 0.016, more than the 0.0018 of the Euler–Maclaurin terms, which the other two
+    # cases check (there it is 6e-5 against 0.045, and 1e-9 against 2.9); at n = 2001 it holds the 720 to
+    # 2.3e-5 relative. A fixed 1e-8 relative failed on a
+    # machine whose rounding gave 720.0018074 for 720.0018000.
     for D, T, n in [(0.7, 2.0, 2001), (-1.3, 0.4, 401), (2.0, 5.0, 51)]:
         t, q = min_jerk(D, T, n)
         s = t / T
-        np.testing.assert_allclose(jerk(q, t[1] - t[0]), D / T ** 3 * (60 - 360 * s + 360 * s ** 2),
-                                   rtol=0, atol=1e-12 + 200 * np.finfo(float).eps * abs(D) / (t[1] - t[0]) ** 3)
+        dt = t[1] - t[0]
+        exact = D / T ** 3 * (60 - 360 * s + 360 * s ** 2)
+        dj = 1e-12 + 200 * np.finfo(float).eps * abs(D) / dt ** 3
+        np.testing.assert_allclose(jerk(q, dt), exact, rtol=0, atol=dj)
         expected = 720.0 + 7200.0 / (n - 1) ** 2 - 4320.0 / (n - 1) ** 4
+        bound = 1e-12 * expected + T ** 5 / D ** 2 * (2 * dj * np.trapezoid(np.abs(exact), t) + dj ** 2 * T)
+        assert bound < (3e-5 * expected if n == 2001 else 0.01 * (expected - 720.0))  # not vacuous
         for amp in ("range", "excursion"):
-            assert dimensionless_squared_jerk(q, t[1] - t[0], amplitude=amp) == pytest.approx(expected, rel=1e-8)
-        assert dimensionless_squared_jerk(q, t[1] - t[0], amplitude="half_range") == pytest.approx(4 * expected,
-                                                                                                  rel=1e-8)
+            assert abs(dimensionless_squared_jerk(q, dt, amplitude=amp) - expected) <= bound
+        assert abs(dimensionless_squared_jerk(q, dt, amplitude="half_range") - 4 * expected) <= 4 * bound
 
 
 def test_jerk_and_dsj_of_a_sinusoid():
