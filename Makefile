@@ -28,7 +28,7 @@ reproduce: $(VENV)/.installed
 	@echo ">> report: $(OUT)/report.md (metrics.json, timing.json, figures and Parquet tables beside it)"
 
 test: $(VENV)/.installed-test
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=25
 
 test-all: $(VENV)/.installed-test
 	$(BIN)/python -m pytest -q -m ''

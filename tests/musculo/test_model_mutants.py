@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 import pytest
 
@@ -367,24 +368,24 @@ def _scalar_reference(pg, pm, q_hip, q_knee, qd_hip, qd_knee, act, alpha, tau, l
     tau[0], tau[1] = t0, t1
 
 
+@nb.njit(error_model="numpy")
+def _compiled_torques(pg, pm, Q, QD, A, alpha, out):
+    """muscle_torque inlined in a loop compiled as the trial loops are (one compile for the three modes)."""
+    tau = np.empty(2)
+    l_ = np.empty(64)
+    r_ = np.empty(128)
+    for k in range(Q.shape[0]):
+        muscle_torque(pg, pm, Q[k, 0], Q[k, 1], QD[k, 0], QD[k, 1], A[k], alpha, tau, l_, r_)
+        out[k, 0] = tau[0]
+        out[k, 1] = tau[1]
+
+
 @pytest.mark.parametrize("mode", PASSIVE_MODES)
 def test_vectorised_kernel_is_the_scalar_arithmetic_bit_for_bit(mode):
     """Oracle: the per-muscle scalar Hill kernels. The compiled loop (``error_model="numpy"``, as the trial loops
     are compiled, so the first pass vectorises) must give the same bits on states that visit every branch: slack
     tendons (l_mt < l_ts), a zero-thickness muscle at zero fibre length (l_m below the floor), shortening beyond
     v_max, shortening, lengthening, and fibres above and below l0."""
-    import numba as nb
-
-    @nb.njit(error_model="numpy")
-    def compiled(pg, pm, Q, QD, A, alpha, out):
-        tau = np.empty(2)
-        l_ = np.empty(64)
-        r_ = np.empty(128)
-        for k in range(Q.shape[0]):
-            muscle_torque(pg, pm, Q[k, 0], Q[k, 1], QD[k, 0], QD[k, 1], A[k], alpha, tau, l_, r_)
-            out[k, 0] = tau[0]
-            out[k, 1] = tau[1]
-
     rng = np.random.default_rng(11)
     T = 400
     q = np.column_stack([rng.uniform(-0.6, 1.2, T), rng.uniform(0.0, 1.6, T)])
@@ -398,7 +399,7 @@ def test_vectorised_kernel_is_the_scalar_arithmetic_bit_for_bit(mode):
     model = MuscleModel(GEOM, params, channels=CHANNELS, passive=mode, passive_scale=1.3)
     pg, pm = model.packed_geometry(), model.packed_muscles()
     got = np.empty((T, 2))
-    compiled(pg, pm, q, qd, a, 0.8, got)
+    _compiled_torques(pg, pm, q, qd, a, 0.8, got)
     want = np.empty((T, 2))
     tau, l_, r_ = np.empty(2), np.empty(7), np.empty(14)
     for k in range(T):
