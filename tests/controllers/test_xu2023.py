@@ -431,3 +431,44 @@ def test_tables_live_in_the_static_block_not_in_each_robots_row():
     # τ̂_h at t = 10 s is row 10 000 of the table: (10000/19999, −2·10000/19999)
     s = dict(zip(xu2023.SIGNALS, sig))
     np.testing.assert_allclose([s["tau_hat1"], s["tau_hat2"]], [1e4 / 19999, -2e4 / 19999], rtol=1e-12)
+
+
+def test_static_block_and_mean_required_are_kept_until_their_inputs_change():
+    """What ``static_packed`` and ``mean_required`` keep equals a fresh computation, and is recomputed when the
+    estimator's block, the required torque or dt changes; a pickled controller carries neither."""
+    import pickle
+
+    class KeptBlock(TabulatedEstimate):  # hands back the same block every call, as MuscleEstimate does
+        def packed(self):
+            if not hasattr(self, "_block"):
+                self._block = super().packed()
+            return self._block
+
+    tau = np.array([6.0, -3.0])
+    est = KeptBlock(1.0, np.tile(tau, (10, 1)))
+    ref = Sinusoid(period=2.0)
+    ctrl = XuController(model=HipKneeRobot(), reference=ref, required_torque=lambda t: np.tile([4.0, 10.0],
+                        (np.size(t), 1)), estimate=est, gains=XuGains(deformation=True))
+    st = ctrl.static_packed()
+    np.testing.assert_array_equal(st, np.concatenate([ctrl._windows, est.packed()]))
+    assert ctrl.static_packed() is st
+    np.testing.assert_array_equal(ctrl.mean_required(), [4.0, 10.0])
+    got = ctrl.mean_required()
+    got[:] = -1.0  # a copy: the kept value is not the caller's
+    np.testing.assert_array_equal(ctrl.mean_required(), [4.0, 10.0])
+    ctrl.required_torque = lambda t: np.tile([1.0, -2.0], (np.size(t), 1))
+    np.testing.assert_array_equal(ctrl.mean_required(), [1.0, 2.0])
+    ctrl.required_torque = lambda t: np.column_stack([np.asarray(t, float), np.zeros(np.size(t))])
+    np.testing.assert_allclose(ctrl.mean_required(dt=0.5), [np.mean([0.0, 0.5, 1.0, 1.5, 2.0]), 0.0])
+    np.testing.assert_allclose(ctrl.mean_required(dt=1.0), [1.0, 0.0])
+    other = TabulatedEstimate(1.0, np.tile(2 * tau, (10, 1)))  # a new block every call: never kept stale
+    ctrl.estimate = other
+    np.testing.assert_array_equal(ctrl.static_packed(), np.concatenate([ctrl._windows, other.packed()]))
+    assert not np.array_equal(ctrl.static_packed(), st)
+    ctrl.mean_required()
+    assert "_static_kept" in ctrl.__dict__ and "_required_kept" in ctrl.__dict__
+    state = ctrl.__getstate__()  # what pickle stores (this controller's lambdas themselves cannot be pickled)
+    assert "_static_kept" not in state and "_required_kept" not in state and "estimate" in state
+    ctrl.required_torque = zero_required
+    back = pickle.loads(pickle.dumps(ctrl))
+    np.testing.assert_array_equal(back.static_packed(), ctrl.static_packed())

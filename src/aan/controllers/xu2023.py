@@ -507,6 +507,14 @@ class XuController(Controller):
     def __repr__(self):
         return f"XuController(gains={self.gains!r}, estimate={type(self.estimate).__name__})"
 
+    def __getstate__(self):
+        # what static_packed and mean_required keep is rebuilt on first use (a sweep's workers get the
+        # controller without a second copy of the muscle tables)
+        state = self.__dict__.copy()
+        state.pop("_static_kept", None)
+        state.pop("_required_kept", None)
+        return state
+
     @property
     def row_estimate(self) -> bool:
         """True for a row estimator (per-robot block in the row, built per trial by its own adapter)."""
