@@ -27,8 +27,10 @@ reproduce: $(VENV)/.installed
 	$(BIN)/aan reproduce --out $(OUT)
 	@echo ">> report: $(OUT)/report.md (metrics.json, timing.json, figures and Parquet tables beside it)"
 
+# the suite on two workers (numba compiles single-threaded), then the real-time tests alone (wall-clock deadlines)
 test: $(VENV)/.installed-test
-	$(BIN)/python -m pytest -q --durations=25
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m 'not slow and not realtime' --durations=25
+	$(BIN)/python -m pytest -q -m 'realtime and not slow' --durations=5
 
 test-all: $(VENV)/.installed-test
 	$(BIN)/python -m pytest -q -m ''

@@ -21,6 +21,14 @@ settings.register_profile("aan", database=None, derandomize=True, deadline=None)
 settings.load_profile("aan")
 
 
+def pytest_collection_modifyitems(config, items):
+    """Every test under tests/rt is ``realtime``: its loops keep wall-clock deadlines, so ``make test`` runs them in
+    a process of their own after the rest of the suite (which runs on two workers)."""
+    for item in items:
+        if "rt" in item.path.parent.parts[-1:]:
+            item.add_marker(pytest.mark.realtime)
+
+
 class _ScenarioCache:
     def __init__(self):
         self._cache = {}
