@@ -140,6 +140,8 @@ PAD_STRIDE = 16
 def packed_stride(n_muscles: int) -> int:
     """Entries per field and node in the packed table of ``n_muscles`` muscles (see :data:`PAD_STRIDE`)."""
     return PAD_STRIDE if n_muscles <= PAD_STRIDE else int(n_muscles)
+
+
 _INSTALL_HINT = ("the Xu 2023 scenarios need the musculo extra to build the MyoLeg muscle geometry table: "
                  "pip install 'aan[musculo]' (from a checkout: .venv/bin/pip install -e '.[musculo]')")
 
