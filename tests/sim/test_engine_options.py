@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 import pytest
 
@@ -214,3 +215,40 @@ def test_trial_after_a_divergence_is_deterministic_and_nan_free():
     assert no_nan(a) and no_nan(b), "NaN in a trial following a divergence (uninitialised K(t − T) profile)"
     for sa, sb in zip(a.summaries, b.summaries):
         np.testing.assert_array_equal(sa.mean, sb.mean, err_msg="results depend on uninitialised memory")
+
+
+@nb.njit(cache=False)
+def _dividing(ph, t, trial, x, r, out):
+    """τ_h = ph[0] / (ph[1] − [t ≥ ph[2]]·ph[1]): finite until t reaches ph[2], then a division by zero."""
+    d = ph[1] - (ph[1] if t >= ph[2] else 0.0)
+    out[0] = ph[0] / d
+    out[1] = 0.0
+
+
+class _DividingPatient(ConstantTorque):
+    """A patient whose kernel divides by zero from t = ``at`` on (``num`` = 0: 0/0 = NaN, else ±inf)."""
+
+    def __init__(self, num, at):
+        super().__init__([0.0, 0.0])
+        self.row = np.array([num, 2.0, at])
+
+    @property
+    def kernel(self):
+        return _dividing
+
+    def packed(self):
+        return self.row
+
+
+@pytest.mark.parametrize("num", [1.0, 0.0])
+def test_a_division_by_zero_in_a_kernel_is_a_non_finite_value_not_an_exception(num):
+    """The loops compile with error_model="numpy": a kernel's division by zero gives IEEE inf (1/0) or NaN (0/0), and
+    the run reports it as any non-finite value: the trial is diverged from that step on, and no summary is NaN.
+    Numba's default error model raised ZeroDivisionError out of the loop instead."""
+    opts = SimOptions(dt=1e-3, trial_period=0.5, trials=2, record_every=1)
+    res = simulate(Arm2(), _DividingPatient(num, 0.2), Setpoint([1.0, 0.0]), CaoController(factor=FixedFactor(0.4)),
+                   q0=[0.5, 0.2], qd0=[0.0, 0.0], options=opts, safety=SafetyConfig(torque_limit=(1e200, 1e200),
+                                                                                     workspace="off"))
+    assert res.diverged[0, 0] and no_nan(res)
+    assert 0.2 <= res.samples[0, 0] * 1e-3 <= 0.2 + 2e-3  # stopped at the step that divided
+    assert [r["status"] for r in trial_metrics(res)] == ["diverged", "after_fault"]
