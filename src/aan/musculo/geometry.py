@@ -491,15 +491,18 @@ def geometry_eval(packed, q_hip, q_knee, l_out, r_out):
 
 
 @nb.njit(cache=True, inline="always")
-def _sum_padded(packed, i, tx, j, ty, nk, M, l_out, r_out):
-    """The bicubic sums of a table packed with stride PAD_STRIDE: every loop has a compile-time length, so the
-    accumulators live in vector registers (1.85× the runtime-length loop for 14 muscles, the same sums)."""
-    S = PAD_STRIDE
-    Su = np.uint64(PAD_STRIDE)
-    al = stack_array(PAD_STRIDE)
-    ah = stack_array(PAD_STRIDE)
-    ak = stack_array(PAD_STRIDE)
+def _bicubic_sums(packed, i, tx, j, ty, nk, M, S, l_out, r_out):
+    """The bicubic sums at cell (i, j) of a table of stride S (S entries per field and node, zeros after muscle M),
+    written for the M muscles. Called with the literal PAD_STRIDE, every loop has a compile-time length and the
+    accumulators stay in vector registers (1.85× the runtime-length loop for 14 muscles). The sums and their order
+    do not depend on S, so both calls give the same bits."""
+    # accumulate on the stack, indexed by unsigned integers: numba then emits no negative-index wraparound
+    # and LLVM vectorises the loops over muscles (1.75x; the same sums in the same order, bit for bit)
+    al = stack_array(MAX_GEOMETRY_MUSCLES)
+    ah = stack_array(MAX_GEOMETRY_MUSCLES)
+    ak = stack_array(MAX_GEOMETRY_MUSCLES)
     wy = stack_array(4)
+    Su = np.uint64(S)
     for m in range(Su):
         al[m] = 0.0
         ah[m] = 0.0
@@ -523,38 +526,6 @@ def _sum_padded(packed, i, tx, j, ty, nk, M, l_out, r_out):
 
 
 @nb.njit(cache=True, inline="always")
-def _sum_any(packed, i, tx, j, ty, nk, M, S, l_out, r_out):
-    """The bicubic sums of a table of any stride S ≥ M (a loop of runtime length)."""
-    # accumulate on the stack, indexed by unsigned integers: numba then emits no negative-index wraparound
-    # and LLVM vectorises the loops over muscles (1.75x; the same sums in the same order, bit for bit)
-    al = stack_array(MAX_GEOMETRY_MUSCLES)
-    ah = stack_array(MAX_GEOMETRY_MUSCLES)
-    ak = stack_array(MAX_GEOMETRY_MUSCLES)
-    wy = stack_array(4)
-    Mu = np.uint64(M)
-    Su = np.uint64(S)
-    for m in range(Mu):
-        al[m] = 0.0
-        ah[m] = 0.0
-        ak[m] = 0.0
-    for b in range(4):
-        wy[b] = _cr_weight(ty, b)
-    for a in range(4):
-        wa = _cr_weight(tx, a)
-        for b in range(4):
-            w = wa * wy[b]
-            base = np.uint64(GEOM_HEADER + ((i - 1 + a) * nk + (j - 1 + b)) * 3 * S)
-            for m in range(Mu):
-                al[m] += w * packed[base + m]
-                ah[m] += w * packed[base + Su + m]
-                ak[m] += w * packed[base + np.uint64(2) * Su + m]
-    for m in range(Mu):
-        l_out[m] = al[m]
-        r_out[m] = ah[m]
-        r_out[Mu + m] = ak[m]
-
-
-@nb.njit(cache=True, inline="always")
 def geometry_eval_split(packed, q_hip, q_knee, l_out, r_out):
     """:func:`geometry_eval` with the moment arms split by joint: ``r_out[m] = ∂l_m/∂q_hip``,
     ``r_out[M + m] = ∂l_m/∂q_knee`` [m] (the same numbers; contiguous per joint, so the loop over muscles
@@ -567,9 +538,9 @@ def geometry_eval_split(packed, q_hip, q_knee, l_out, r_out):
     i, tx = _cell(q_hip, packed[G_HIP0], h, packed[G_HIP_LO], packed[G_HIP_HI], nh)
     j, ty = _cell(q_knee, packed[G_KNEE0], h, packed[G_KNEE_LO], packed[G_KNEE_HI], nk)
     if S == PAD_STRIDE:
-        _sum_padded(packed, i, tx, j, ty, nk, M, l_out, r_out)
+        _bicubic_sums(packed, i, tx, j, ty, nk, M, PAD_STRIDE, l_out, r_out)  # the literal: compile-time loops
     else:
-        _sum_any(packed, i, tx, j, ty, nk, M, S, l_out, r_out)
+        _bicubic_sums(packed, i, tx, j, ty, nk, M, S, l_out, r_out)
 
 
 def _cr_weights_np(t):
