@@ -8,6 +8,11 @@ learned-profile buffers (B x 10001 x 3 doubles, twice) are included in
 ``batch_steps_per_s_cold``; ``batch_steps_per_s`` reuses a :class:`~aan.sim.Workspace`,
 as a cohort sweep does.
 Ratios, not absolute numbers, are what carry across machines.
+
+The single-robot figures (``single_steps_per_s``, ``han_single_steps_per_s``, ``xu_single_steps_per_s``) use the
+default ``SimOptions(parallel="auto")``, which compiles the serial loop for one robot, as ``aan run`` does; the
+batches use the parallel loop, which "auto" picks for them too. ``single_steps_per_s_parallel`` is the parallel
+loop on one robot (slower: its parfor body is outlined).
 """
 
 from __future__ import annotations
@@ -40,9 +45,9 @@ def check_batch(batch) -> int:
 
 
 def _run(batch: int, trials: int, period: float, dt: float = 1e-3, workspace=None, fastmath: bool = False,
-         parallel: bool = True, simd: bool = False):
+         parallel=True, simd: bool = False):
     tau = np.tile([10.0, 0.0], (batch, 1))
-    # the parallel loop unless asked (a short single-robot run gets the serial one under parallel="auto")
+    # the parallel loop unless asked ("auto" gives a short single-robot run the serial one)
     opts = SimOptions(dt=dt, trial_period=period, trials=trials, record_every=0, record_trials="none",
                       parallel=parallel, fastmath=fastmath, simd=simd)
     t0 = time.perf_counter()
@@ -74,12 +79,12 @@ def solve_ivp_rate(horizon: float = 0.5, dt: float = 1e-3) -> float:
     return (horizon / dt) / (time.perf_counter() - t0)
 
 
-def _han_run(batch: int, operations: int, workspace=None):
+def _han_run(batch: int, operations: int, workspace=None, parallel=True):
     """The Han 2023 Case I loop: SEA arm (8 states), passive human, learning and adaptation on."""
     from .scenarios import get
 
     run, = get("han2023/case1").runs({"operations": operations, "record_every": 0})
-    run.options = replace(run.options, parallel=True)
+    run.options = replace(run.options, parallel=parallel)
     q0 = np.tile(np.asarray(run.q0, float), (batch, 1))
     t0 = time.perf_counter()
     simulate(run.robot, run.patient, run.reference, run.controller, q0=q0, qd0=run.qd0, options=run.options,
@@ -88,12 +93,13 @@ def _han_run(batch: int, operations: int, workspace=None):
 
 
 def han_benchmarks(*, batch: int = 1000, repeats: int = 3) -> dict:
-    """Steps/s of the Han closed loop (4 s operations at 1 ms), one robot and a batch."""
-    _han_run(1, 1)  # compile
+    """Steps/s of the Han closed loop (4 s operations at 1 ms), one robot (default options: the serial loop)
+    and a batch (the parallel loop)."""
+    _han_run(1, 2, parallel="auto")  # compile (two operations: the adaptation between them runs too)
     steps = 4000
-    single = max(4 * steps / _han_run(1, 4) for _ in range(repeats))
+    single = max(4 * steps / _han_run(1, 4, parallel="auto") for _ in range(repeats))
     ws = Workspace()
-    _han_run(batch, 1, ws)
+    _han_run(batch, 2, ws)
     batched = max(batch * 2 * steps / _han_run(batch, 2, ws) for _ in range(max(1, repeats - 1)))
     return {"han_single_steps_per_s": single, "han_batch_steps_per_s": batched}
 
@@ -116,10 +122,12 @@ def xu_benchmarks(*, batch: int = 1000, repeats: int = 3) -> dict:
     from .scenarios import get
 
     run, = get("xu2023/subject1").runs({"participation": "[0.5, 0.5]", "cycles": 1, "record_every": 10})
-    run.options = replace(run.options, record_every=0, parallel=True)
+    run.options = replace(run.options, record_every=0, parallel="auto")  # one robot: the serial loop
     _xu_run(run, 1)  # compile
     steps = 2 * 5000
     single = max(steps / _xu_run(run, 1) for _ in range(repeats))
+    run.options = replace(run.options, parallel=True)
+    _xu_run(run, 2)  # compile
     ws = Workspace()
     batched = max(batch * steps / _xu_run(run, batch, ws) for _ in range(max(1, repeats - 1)))
     return {"xu_single_steps_per_s": single, "xu_batch_steps_per_s": batched, "xu_batch_size": batch}
@@ -186,10 +194,10 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
     _run(1, 1, 0.01)  # compile
     _run(2, 1, 0.01)
     single_steps = 4 * 10_000
-    single = max(single_steps / _run(1, 4, 10.0) for _ in range(repeats))
-    # the serial build (what parallel="auto" compiles for a small run), same robot, same process
-    _run(1, 1, 0.01, parallel=False)  # compile
-    serial = max(single_steps / _run(1, 4, 10.0, parallel=False) for _ in range(repeats))
+    # one robot with the default options: parallel="auto" compiles the serial loop for it
+    _run(1, 1, 0.01, parallel="auto")  # compile
+    single = max(single_steps / _run(1, 4, 10.0, parallel="auto") for _ in range(repeats))
+    single_parallel = max(single_steps / _run(1, 4, 10.0) for _ in range(repeats))
     batch_steps = batch * 4 * 10_000
     cold = batch_steps / _run(batch, 4, 10.0)
     ws = Workspace()  # a cohort sweep reuses its profile buffers: measure that, warm
@@ -214,7 +222,7 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
     done("solve_ivp", t0)
     out = {
         "single_steps_per_s": single,
-        "single_steps_per_s_serial": serial,
+        "single_steps_per_s_parallel": single_parallel,
         "batch_steps_per_s": batched,
         "batch_size": batch,
         "batch_steps_per_s_cold": cold,
