@@ -136,7 +136,10 @@ def xu_benchmarks(*, batch: int = 1000, repeats: int = 3) -> dict:
 def startup_benchmarks(scenario: str = "cao2021/3.1") -> dict:
     """Wall seconds of whole processes: ``aan show`` (no simulation), and ``aan run SCENARIO --json`` with an
     empty loop cache (the composed loop compiles) and again with it warm (it loads), in a temporary
-    ``AAN_CACHE_DIR`` (issue 12: a warm run within 1.5× of ``aan show``)."""
+    ``AAN_CACHE_DIR`` (issue 12: a warm run within 1.5× of ``aan show``).
+
+    ``numba_load_s`` is a process that imports numba and loads its registries and nothing else: a floor under
+    ``warm_start_s`` for any run that calls a numba-compiled function, cached or not."""
     import os
     import subprocess
     import sys
@@ -149,12 +152,25 @@ def startup_benchmarks(scenario: str = "cao2021/3.1") -> dict:
             raise RuntimeError(f"aan {' '.join(args)} failed: {r.stderr[-500:]}")
         return time.perf_counter() - t0
 
+    def numba_load():
+        """A process that only imports numba and loads its lowering registries, as loading any cached
+        compiled function does first (``load_overload`` calls ``refresh()``; numba.np.arraymath's BLAS check
+        imports scipy.linalg there): the part of a warm start that no cache can remove."""
+        code = "import numba\nfrom numba.core.registry import cpu_target\ncpu_target.target_context.refresh()\n"
+        t0 = time.perf_counter()
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+        if r.returncode != 0:
+            raise RuntimeError(f"loading numba failed: {r.stderr[-500:]}")
+        return time.perf_counter() - t0
+
     with tempfile.TemporaryDirectory(prefix="aan-bench-cache-") as cache:
         env = {**os.environ, "AAN_CACHE_DIR": cache}
         show = min(wall(["show", scenario], env) for _ in range(2))
         cold = wall(["run", scenario, "--json"], env)
         warm = min(wall(["run", scenario, "--json"], env) for _ in range(2))
-    return {"show_s": show, "cold_start_s": cold, "warm_start_s": warm, "warm_start_over_show": warm / show}
+    floor = min(numba_load() for _ in range(2))
+    return {"show_s": show, "cold_start_s": cold, "warm_start_s": warm, "warm_start_over_show": warm / show,
+            "numba_load_s": floor, "numba_load_over_show": floor / show}
 
 
 #: what ``aan bench`` says it takes (measured on a 2-core machine with a warm loop cache: Cao ~80 s (single,
