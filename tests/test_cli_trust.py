@@ -172,7 +172,7 @@ def test_readme_documents_exit_codes_and_pyarrow_reading():
 
 
 def test_bench_states_its_duration_and_each_stage(monkeypatch):
-    """`aan bench` says how long it takes (measured: ~2 min on 2 cores, not the ~30 s it used to say) and
+    """`aan bench` says how long it takes (measured: ~5 min on a quiet 2-core machine, not the ~30 s it once said) and
     reports each stage as it finishes. The measurement itself is replaced: speed is for benchmarks."""
     from typer.testing import CliRunner
 
@@ -188,6 +188,6 @@ def test_bench_states_its_duration_and_each_stage(monkeypatch):
     monkeypatch.setattr(bench, "run_benchmarks", fake)
     r = CliRunner().invoke(app, ["bench", "--json", "--batch", "7"])
     assert r.exit_code == 0, r.output
-    assert "about 4 minutes" in r.stderr and bench.ESTIMATE in r.stderr
+    assert "about 5 minutes" in r.stderr and bench.ESTIMATE in r.stderr
     assert all(f"{s} done" in r.stderr for s in ("Cao", "Han", "Xu"))
     assert json.loads(r.stdout)["batch_size"] == 7

@@ -173,10 +173,11 @@ def startup_benchmarks(scenario: str = "cao2021/3.1") -> dict:
             "numba_load_s": floor, "numba_load_over_show": floor / show}
 
 
-#: what ``aan bench`` says it takes (measured on a 2-core machine with a warm loop cache: Cao ~80 s (single,
+#: what ``aan bench`` says it takes (measured on a quiet 2-core machine with a warm loop cache: Cao ~80 s (single,
 #: serial, batch, fast build, batch-vectorised loop), solve_ivp ~1 s, Han ~40 s, Xu (batch 1000) ~125 s, start-up
-#: runs ~10 s; a cold cache adds ~120 s of compiling)
-ESTIMATE = "about 4 minutes on 2 cores (6 with a cold compile cache)"
+#: runs ~10 s, 5.3 min in all; on a loaded machine 8.6 min (Cao 261 s, Han 45 s, Xu 195 s, start-up 16 s); a cold
+#: cache adds a few minutes of compiling)
+ESTIMATE = "about 5 minutes on 2 cores, up to 9 on a loaded machine (add a few with a cold compile cache)"
 
 
 def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu: bool = True,
