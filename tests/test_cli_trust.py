@@ -153,9 +153,17 @@ def _peak_rss_kib(trials: int) -> int:
 
 
 def test_memory_does_not_grow_with_trials():
-    """Peak RSS at 3000 trials stays within 20 % of 100 trials: the CLI keeps the time series of at most
-    10 trials (each 2 s trial's series is ≈ 57 KB, so keeping all 3000 would add ≈ 170 MB)."""
-    small, big = _peak_rss_kib(100), _peak_rss_kib(3000)
+    """Peak RSS at 2400 trials stays within 20 % of 100 trials: the CLI keeps the time series of at most
+    10 trials (each 2 s trial's series is ≈ 57 KB, so keeping all 2400 would add ≈ 137 MB).
+
+    Both runs load the same compiled loop: a first run compiles it (compiling takes far more memory than
+    loading, which would mask growth in a first small run or fake it in a first big one), and 2400 trials of
+    2000 steps stay below ``PARALLEL_MIN_WORK``, so ``parallel="auto"`` gives both the serial loop."""
+    from aan.sim.engine import PARALLEL_MIN_WORK
+
+    assert 2400 * 2000 < PARALLEL_MIN_WORK
+    _peak_rss_kib(1)
+    small, big = _peak_rss_kib(100), _peak_rss_kib(2400)
     assert big <= 1.2 * small, (small, big)
 
 
@@ -179,7 +187,8 @@ def test_bench_states_its_duration_and_each_stage(monkeypatch):
     import aan.bench as bench
     from aan.cli import app
 
-    def fake(*, batch, progress):
+    def fake(*, batch, progress, **parts):
+        assert parts == {"cao": True, "han": True, "xu": True, "startup": True}
         for stage in ("Cao", "solve_ivp", "Han", "Xu"):
             progress(stage, 1.0)
         return {"single_steps_per_s": 1.0, "batch_steps_per_s": 2.0, "batch_size": batch,
@@ -191,3 +200,31 @@ def test_bench_states_its_duration_and_each_stage(monkeypatch):
     assert "about 5 minutes" in r.stderr and bench.ESTIMATE in r.stderr
     assert all(f"{s} done" in r.stderr for s in ("Cao", "Han", "Xu"))
     assert json.loads(r.stdout)["batch_size"] == 7
+
+
+def test_bench_only_runs_the_parts_named_and_refuses_an_unknown_one_before_any_work(monkeypatch):
+    """`aan bench --only xu,han` runs those parts alone (in run order, whatever the order given) and its JSON has
+    only their keys; an unknown or empty part list is a one-line error (exit 2) and nothing runs."""
+    from typer.testing import CliRunner
+
+    import aan.bench as bench
+    from aan.cli import app
+
+    calls = []
+
+    def fake(*, batch, progress, **parts):
+        calls.append(parts)
+        progress("Han", 1.0)
+        return {"han_single_steps_per_s": 1.0, "xu_single_steps_per_s": 2.0}
+
+    monkeypatch.setattr(bench, "run_benchmarks", fake)
+    r = CliRunner().invoke(app, ["bench", "--json", "--only", " xu, han"])
+    assert r.exit_code == 0, r.output
+    assert calls == [{"cao": False, "han": True, "xu": True, "startup": False}]
+    assert json.loads(r.stdout) == {"han_single_steps_per_s": 1.0, "xu_single_steps_per_s": 2.0}
+    assert "the Han loop, the Xu loop" in r.stderr and "a part of the whole bench" in r.stderr
+    for bad, says in (("xu,cow", "unknown part 'cow'"), (",", "name at least one of")):
+        r = CliRunner().invoke(app, ["bench", "--only", bad])
+        assert r.exit_code == 2 and says in r.stderr and "Traceback" not in r.output, r.output
+    assert len(calls) == 1
+    assert bench.check_parts(["startup", "cao"]) == ("cao", "startup")

@@ -23,7 +23,7 @@ from dataclasses import replace
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ._validate import SetupError, count
+from ._validate import ConfigError, SetupError, count
 from .controllers import CaoController, FixedFactor
 from .controllers.cao2021 import stiffness_coefficient
 from .patients import ConstantTorque
@@ -180,11 +180,72 @@ def startup_benchmarks(scenario: str = "cao2021/3.1") -> dict:
 ESTIMATE = "about 5 minutes on 2 cores, up to 9 on a loaded machine (add a few with a cold compile cache)"
 
 
+#: the parts of :func:`run_benchmarks`, in the order they run (``aan bench --only``)
+PARTS = ("cao", "han", "xu", "startup")
+
+
+def check_parts(parts) -> tuple:
+    """``parts`` (names from :data:`PARTS`, or a comma-separated string of them) as a tuple in run order; a
+    ConfigError naming the unknown one otherwise."""
+    names = [p.strip() for p in parts.split(",")] if isinstance(parts, str) else [str(p) for p in parts]
+    names = [n for n in names if n]
+    if not names:
+        raise ConfigError(f"only: name at least one of {', '.join(PARTS)}")
+    for n in names:
+        if n not in PARTS:
+            raise ConfigError(f"only: unknown part {n!r}; the parts are {', '.join(PARTS)}")
+    return tuple(p for p in PARTS if p in names)
+
+
+def _cao_benchmarks(batch: int, repeats: int) -> dict:
+    """The Cao loop: one robot (default options: the serial loop, and the parallel loop), the batch (cold and
+    with a workspace), the fast build and the batch-vectorised loop against the strict reference loop."""
+    _run(1, 1, 0.01)  # compile
+    _run(2, 1, 0.01)
+    single_steps = 4 * 10_000
+    # one robot with the default options: parallel="auto" compiles the serial loop for it
+    _run(1, 1, 0.01, parallel="auto")  # compile
+    single = max(single_steps / _run(1, 4, 10.0, parallel="auto") for _ in range(repeats))
+    single_parallel = max(single_steps / _run(1, 4, 10.0) for _ in range(repeats))
+    batch_steps = batch * 4 * 10_000
+    cold = batch_steps / _run(batch, 4, 10.0)
+    ws = Workspace()  # a cohort sweep reuses its profile buffers: measure that, warm
+    _run(batch, 1, 10.0, workspace=ws)
+    batched = max(batch_steps / _run(batch, 4, 10.0, workspace=ws) for _ in range(repeats))
+
+    def against_reference(**variant):
+        """Best rates (reference loop, variant) at this batch, interleaved in one workspace."""
+        _run(batch, 1, 0.01, **variant)  # compile
+        ref, var = [], []
+        for _ in range(repeats):
+            ref.append(batch_steps / _run(batch, 4, 10.0, workspace=ws))
+            var.append(batch_steps / _run(batch, 4, 10.0, workspace=ws, **variant))
+        return max(ref), max(var)
+
+    # the fast build (SimOptions(fastmath=True)) and the batch-vectorised loop (simd=True) against the strict one
+    strict_fm, fast_fm = against_reference(fastmath=True)
+    ref_sd, simd_sd = against_reference(simd=True)
+    batched = max(batched, strict_fm, ref_sd)
+    return {
+        "single_steps_per_s": single,
+        "single_steps_per_s_parallel": single_parallel,
+        "batch_steps_per_s": batched,
+        "batch_size": batch,
+        "batch_steps_per_s_cold": cold,
+        "batch_steps_per_s_fastmath": fast_fm,
+        "fastmath_over_strict": fast_fm / strict_fm,
+        "batch_steps_per_s_simd": simd_sd,
+        "simd_over_reference": simd_sd / ref_sd,
+    }
+
+
 def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu: bool = True,
-                   startup: bool = True, progress=None, xu_batch: int = 1000) -> dict:
+                   startup: bool = True, progress=None, xu_batch: int = 1000, cao: bool = True) -> dict:
     """Return single- and batch-robot step rates and the speed-up over solve_ivp.
 
-    ``progress(stage, seconds)`` is called after each stage ("Cao", "solve_ivp", "Han", "Xu") with its wall time.
+    ``progress(stage, seconds)`` is called after each stage ("Cao", "solve_ivp", "Han", "Xu", "start-up") with
+    its wall time. ``cao``, ``han``, ``xu`` and ``startup`` choose the parts (all by default; solve_ivp runs
+    with Cao, whose loop it is the baseline of); a part left out has no keys.
 
     ``batch`` robots (1 to :data:`MAX_BATCH`) in the batched Cao and Han measurements, ``xu_batch`` in Xu's;
     checked before anything compiles. Keys (issue 12): ``single_steps_per_s``, ``batch_steps_per_s``,
@@ -203,55 +264,26 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
             load_geometry()
         except SetupError as exc:  # no MuJoCo and no cache, or an unwritable cache directory
             xu, xu_skipped = False, str(exc)
+
     def done(stage, t0):
         if progress is not None:
             progress(stage, time.perf_counter() - t0)
 
-    t0 = time.perf_counter()
-    _run(1, 1, 0.01)  # compile
-    _run(2, 1, 0.01)
-    single_steps = 4 * 10_000
-    # one robot with the default options: parallel="auto" compiles the serial loop for it
-    _run(1, 1, 0.01, parallel="auto")  # compile
-    single = max(single_steps / _run(1, 4, 10.0, parallel="auto") for _ in range(repeats))
-    single_parallel = max(single_steps / _run(1, 4, 10.0) for _ in range(repeats))
-    batch_steps = batch * 4 * 10_000
-    cold = batch_steps / _run(batch, 4, 10.0)
-    ws = Workspace()  # a cohort sweep reuses its profile buffers: measure that, warm
-    _run(batch, 1, 10.0, workspace=ws)
-    batched = max(batch_steps / _run(batch, 4, 10.0, workspace=ws) for _ in range(repeats))
-    def against_reference(**variant):
-        """Best rates (reference loop, variant) at this batch, interleaved in one workspace."""
-        _run(batch, 1, 0.01, **variant)  # compile
-        ref, var = [], []
-        for _ in range(repeats):
-            ref.append(batch_steps / _run(batch, 4, 10.0, workspace=ws))
-            var.append(batch_steps / _run(batch, 4, 10.0, workspace=ws, **variant))
-        return max(ref), max(var)
-
-    # the fast build (SimOptions(fastmath=True)) and the batch-vectorised loop (simd=True) against the strict one
-    strict_fm, fast_fm = against_reference(fastmath=True)
-    ref_sd, simd_sd = against_reference(simd=True)
-    batched = max(batched, strict_fm, ref_sd)
-    done("Cao", t0)
-    t0 = time.perf_counter()
-    ivp = solve_ivp_rate()
-    done("solve_ivp", t0)
-    out = {
-        "single_steps_per_s": single,
-        "single_steps_per_s_parallel": single_parallel,
-        "batch_steps_per_s": batched,
-        "batch_size": batch,
-        "batch_steps_per_s_cold": cold,
-        "batch_steps_per_s_fastmath": fast_fm,
-        "fastmath_over_strict": fast_fm / strict_fm,
-        "batch_steps_per_s_simd": simd_sd,
-        "simd_over_reference": simd_sd / ref_sd,
-        "solve_ivp_steps_per_s": ivp,
-        "speedup_vs_solve_ivp": min(single, batched) / ivp,
-        "speedup_single_vs_solve_ivp": single / ivp,
-        "speedup_batch_vs_solve_ivp": batched / ivp,
-    }
+    out = {}
+    if cao:
+        t0 = time.perf_counter()
+        out |= _cao_benchmarks(batch, repeats)
+        done("Cao", t0)
+        t0 = time.perf_counter()
+        ivp = solve_ivp_rate()
+        done("solve_ivp", t0)
+        single, batched = out["single_steps_per_s"], out["batch_steps_per_s"]
+        out |= {
+            "solve_ivp_steps_per_s": ivp,
+            "speedup_vs_solve_ivp": min(single, batched) / ivp,
+            "speedup_single_vs_solve_ivp": single / ivp,
+            "speedup_batch_vs_solve_ivp": batched / ivp,
+        }
     if han:
         t0 = time.perf_counter()
         out |= han_benchmarks(batch=batch, repeats=repeats)

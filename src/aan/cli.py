@@ -429,22 +429,30 @@ def compare(methods: str = typer.Option("cao,mAAN,han,xu,admittance,impedance,ze
 
 @app.command()
 def bench(as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
-          batch: int = typer.Option(1000, help="batch size for the batched measurement (1 to 10000 robots)")):
-    """Measure steps/s of the compiled loop against solve_ivp in this process."""
-    from .bench import check_batch, run_benchmarks
+          batch: int = typer.Option(1000, help="batch size for the batched measurement (1 to 10000 robots)"),
+          only: str = typer.Option("cao,han,xu,startup", help="the parts to run, comma-separated: cao (with "
+                                   "solve_ivp), han, xu, startup")):
+    """Measure steps/s of the compiled loops against solve_ivp, and process start-up, in this process."""
+    from .bench import check_batch, check_parts, run_benchmarks
 
     try:
         check_batch(batch)
+        parts = check_parts(only)
     except ConfigError as exc:
         _error(f"--{exc}")
         raise typer.Exit(2) from None
-    from .bench import ESTIMATE
+    from .bench import ESTIMATE, PARTS
 
-    err.print(f"benchmarking the Cao, Han and Xu loops and solve_ivp in this process, batch {batch} "
-              f"(compiles first; takes {ESTIMATE}) ...")
-    res = run_benchmarks(batch=batch, progress=lambda stage, s: err.print(f"  {stage} done in {s:.0f} s"))
+    names = {"cao": "the Cao loop and solve_ivp", "han": "the Han loop", "xu": "the Xu loop",
+             "startup": "process start-up"}
+    what = ", ".join(names[p] for p in parts)
+    took = f"takes {ESTIMATE}" if parts == PARTS else f"a part of the whole bench, which takes {ESTIMATE}"
+    err.print(f"benchmarking {what} in this process, batch {batch} (compiles first; {took}) ...")
+    res = run_benchmarks(batch=batch, progress=lambda stage, s: err.print(f"  {stage} done in {s:.0f} s"),
+                         **{p: p in parts for p in PARTS})
     if as_json:
-        keys = ("single_steps_per_s", "batch_steps_per_s", "batch_size", "speedup_vs_solve_ivp")
+        keys = [k for k in ("single_steps_per_s", "batch_steps_per_s", "batch_size", "speedup_vs_solve_ivp")
+                if k in res]
         sys.stdout.write(json.dumps({k: res[k] for k in keys} | {k: v for k, v in res.items() if k not in keys})
                          + "\n")
         return
