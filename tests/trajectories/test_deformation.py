@@ -281,6 +281,14 @@ def test_phase_windows_of_closed_form_references():
     ws = phase_windows(yw, T, mode="monotone", delta=0.001)          # excursions <= 0.02 rad < 2°
     assert [w.kind for w in ws] == ["flexion", "extension"]
     assert sum(w.duration for w in ws) == pytest.approx(T)
+    # one joint given as 1-D q and q̇ (the exact velocity of cos 4πt/T): the windows of the (n, 1) form, and a
+    # velocity of another length is refused by name
+    yd = -4 * np.pi / T * np.sin(4 * np.pi * t / T)
+    one = phase_windows(y, T, mode="monotone", qdot=yd)
+    assert one == phase_windows(y[:, None], T, mode="monotone", qdot=yd[:, None])
+    assert [w.kind for w in one] == ["extension", "flexion", "extension", "flexion"]
+    with pytest.raises(ConfigError, match="qdot must have the shape"):
+        phase_windows(y, T, mode="monotone", qdot=yd[:-1])
     # two joints at once, sorted by joint then start
     ws = phase_windows(np.stack([-np.cos(2 * np.pi * t / T), np.sin(2 * np.pi * t / T)], axis=1), T)
     assert [w.joint for w in ws] == [0, 0, 1, 1]

@@ -479,7 +479,7 @@ def phase_windows(q, period: float, *, delta: float = DEFAULT_DELTA, mode: str =
 
     Parameters
     ----------
-    q : array_like (n, J)
+    q : array_like (n, J), or (n,) for one joint
         One period of the reference, sampled at t_k = k·period/n, k = 0..n−1 (endpoint
         excluded) [rad]; flexion positive.
     period : float
@@ -494,7 +494,7 @@ def phase_windows(q, period: float, *, delta: float = DEFAULT_DELTA, mode: str =
         loading-response wave. "monotone": the maximal intervals on which sign(q̇) is constant,
         after merging every interval whose excursion |Δq| is below ``min_excursion`` into its
         neighbours (the knee then has four windows, the hip two).
-    qdot : array_like (n, J), optional
+    qdot : array_like (n, J) or (n,) for one joint, optional
         Reference velocity [rad/s]; default periodic central differences of q ("monotone" only).
     min_excursion : float
         Smallest excursion of a kept monotone interval [rad] ("monotone" only); default 2°.
@@ -527,6 +527,8 @@ def phase_windows(q, period: float, *, delta: float = DEFAULT_DELTA, mode: str =
         v = (np.roll(q, -1, axis=0) - np.roll(q, 1, axis=0)) / (2.0 * dt)
     else:
         v = np.asarray(qdot, dtype=float)
+        if v.ndim == 1:
+            v = v[:, None]  # one joint, as for q
         if v.shape != q.shape:
             raise ConfigError(f"qdot must have the shape of q {q.shape}, got {v.shape}")
         if not np.all(np.isfinite(v)):
