@@ -96,24 +96,6 @@ def _variants(sc) -> dict:
     return sc.expected.get("variants", {"default": {}})
 
 
-def run_variant(scenario, overrides, progress=None):
-    """Execute every run of one scenario variant; returns [(run, result, metrics)].
-
-    ``progress``: a callable ``(done, total)`` per finished trial, or a :class:`Progress`.
-    """
-    out = []
-    for run in scenario.runs(overrides):
-        if isinstance(progress, Progress):
-            progress.run_started(scenario, "", run)
-            cb = progress.trial_done
-        else:
-            cb = progress
-        res = run.execute(progress=cb)
-        res.meta.setdefault("scenario", scenario.id)
-        out.append((run, res, scenario.trial_metrics(res)))
-    return out
-
-
 def _parquet(res, path: Path, variant: str, overrides: dict) -> None:
     """The per-trial table with its provenance (the run's, plus the variant) as schema metadata."""
     res.to_parquet(path, metadata={"variant": variant, "overrides": overrides, "written_by": "aan reproduce"})
