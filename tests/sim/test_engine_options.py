@@ -252,3 +252,27 @@ def test_a_division_by_zero_in_a_kernel_is_a_non_finite_value_not_an_exception(n
     assert res.diverged[0, 0] and no_nan(res)
     assert 0.2 <= res.samples[0, 0] * 1e-3 <= 0.2 + 2e-3  # stopped at the step that divided
     assert [r["status"] for r in trial_metrics(res)] == ["diverged", "after_fault"]
+
+
+def test_parallel_auto_compiles_the_serial_loop_for_a_small_run_and_the_parallel_one_for_a_batch_or_a_long_run(
+        monkeypatch):
+    """``parallel="auto"``: the parallel loop for at least PARALLEL_MIN_BATCH robots or PARALLEL_MIN_WORK
+    robot-steps, the serial one below both (what ``aan run`` and the bench's single-robot figures get)."""
+    from aan.sim import engine
+
+    class Chosen(Exception):
+        pass
+
+    def trial_kernel(*args, parallel, **kwargs):
+        raise Chosen(parallel)
+
+    monkeypatch.setattr(engine, "trial_kernel", trial_kernel)
+    nb_min, work_min = engine.PARALLEL_MIN_BATCH, engine.PARALLEL_MIN_WORK
+    cases = [(1, 4, 10_000, False), (nb_min - 1, 1, 1000, False), (nb_min, 1, 1000, True),
+             (1, work_min // 10_000, 10_000, True), (1, work_min // 10_000 - 1, 10_000, False)]
+    for B, trials, steps, want in cases:
+        opts = SimOptions(dt=1e-3, trial_period=steps * 1e-3, trials=trials, parallel="auto")
+        with pytest.raises(Chosen) as got:
+            simulate(Arm2(), ConstantTorque(np.zeros((B, 2))), Setpoint([0.0, 0.0]),
+                     CaoController(factor=FixedFactor(0.4)), q0=np.zeros((B, 2)), qd0=np.zeros(2), options=opts)
+        assert got.value.args[0] is want, (B, trials, steps)
