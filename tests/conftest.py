@@ -25,7 +25,7 @@ def pytest_collection_modifyitems(config, items):
     """Every test under tests/rt is ``realtime``: its loops keep wall-clock deadlines, so ``make test`` runs them in
     a process of their own after the rest of the suite (which runs on two workers)."""
     for item in items:
-        if "rt" in item.path.parent.parts[-1:]:
+        if item.path.parent.name == "rt":
             item.add_marker(pytest.mark.realtime)
 
 

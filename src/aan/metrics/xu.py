@@ -72,7 +72,8 @@ def jerk(q, dt: float, *, window: int = 7, polyorder: int = 5) -> np.ndarray:
     first/last window). With the defaults (7 samples, degree 5) it is exact for polynomials of
     degree <= 5 — a minimum-jerk profile is one — and its error on a sinusoid of angular
     frequency ω is O((ω dt)²) relative. Rounding adds up to about 200·ε·max|q|/dt³ (ε = 2.2e-16;
-    measured 30–170 on minimum-jerk movements; ~4e-5 rad/s³ for |q| ~ 1 rad at dt = 1 ms). Lengthen ``window`` for noisy measurements.
+    measured 30–170 on minimum-jerk movements; ~4e-5 rad/s³ for |q| ~ 1 rad at dt = 1 ms). Lengthen
+    ``window`` for noisy measurements.
 
     Parameters
     ----------
