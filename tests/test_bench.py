@@ -48,3 +48,22 @@ def test_the_single_robot_figures_time_the_default_build_and_the_batches_the_par
     assert han["han_single_steps_per_s"] == pytest.approx(4 * 4000 / 4.0)
     assert all(p == "auto" for B, p, _, _ in fake_loop if B == 1)
     assert all(p is True for B, p, _, _ in fake_loop if B > 1)
+
+
+def test_every_bench_result_says_what_it_was_measured_on_and_by_which_code(fake_loop, monkeypatch):
+    """``machine`` and ``provenance`` ride with the rates: the vector width follows NUMBA_CPU_FEATURES when it is
+    set (the batch-vectorised loop's rate depends on it), else the host's features."""
+    from numba.core import config
+
+    out = bench.run_benchmarks(batch=4, repeats=1, cao=False, han=True, xu=False, startup=False)
+    assert "han_single_steps_per_s" in out and "single_steps_per_s" not in out
+    assert out["provenance"]["run"] == "bench" and out["provenance"]["parts"] == ["han"]
+    assert out["provenance"]["batch"] == 4 and "numba" in out["provenance"]["packages"]
+    m = out["machine"]
+    assert m["vector_bits"] in (128, 256, 512) and m["cores"] >= 1 and m["cpu"]
+    monkeypatch.setattr(config, "CPU_FEATURES", "+avx2,+avx512f,+fma")
+    assert bench.machine()["vector_bits"] == 512
+    monkeypatch.setattr(config, "CPU_FEATURES", "+avx2,-avx512f")
+    assert bench.machine()["vector_bits"] == 256
+    monkeypatch.setattr(config, "CPU_FEATURES", "+sse4.2,-avx2,-avx512f")
+    assert bench.machine()["vector_bits"] == 128

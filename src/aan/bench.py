@@ -7,7 +7,8 @@ repeats is kept, since the machines are shared. Allocation and first touch of th
 learned-profile buffers (B x 10001 x 3 doubles, twice) are included in
 ``batch_steps_per_s_cold``; ``batch_steps_per_s`` reuses a :class:`~aan.sim.Workspace`,
 as a cohort sweep does.
-Ratios, not absolute numbers, are what carry across machines.
+Ratios, not absolute numbers, are what carry across machines. Every result says what it was measured on
+(:func:`machine`: the CPU as LLVM sees it, its vector width, the cores) and by which code (``provenance``).
 
 The single-robot figures (``single_steps_per_s``, ``han_single_steps_per_s``, ``xu_single_steps_per_s``) use the
 default ``SimOptions(parallel="auto")``, which compiles the serial loop for one robot, as ``aan run`` does; the
@@ -133,13 +134,16 @@ def xu_benchmarks(*, batch: int = 1000, repeats: int = 3) -> dict:
     return {"xu_single_steps_per_s": single, "xu_batch_steps_per_s": batched, "xu_batch_size": batch}
 
 
-def startup_benchmarks(scenario: str = "cao2021/3.1") -> dict:
+def startup_benchmarks(scenario: str = "cao2021/3.1", repeats: int = 3) -> dict:
     """Wall seconds of whole processes: ``aan show`` (no simulation), and ``aan run SCENARIO --json`` with an
     empty loop cache (the composed loop compiles) and again with it warm (it loads), in a temporary
-    ``AAN_CACHE_DIR`` (issue 12: a warm run within 1.5× of ``aan show``).
+    ``AAN_CACHE_DIR`` (issue 12: a warm run within 1.5× of ``aan show``). The warm runs and ``aan show``
+    alternate, ``repeats`` times each, and the fastest of each counts.
 
-    ``numba_load_s`` is a process that imports numba and loads its registries and nothing else: a floor under
-    ``warm_start_s`` for any run that calls a numba-compiled function, cached or not."""
+    ``warm_start_numba_load_s`` is the warm run with ``AAN_NUMBA_LIGHT_LOAD=0``: numba's own cache load, which
+    refreshes every lowering registry first (:mod:`aan._numba_load`), in the same rounds. ``numba_import_s``
+    is a process that imports numba and nothing else, and ``numba_load_s`` one that also refreshes its
+    registries: the floors under a warm run with and without the light load."""
     import os
     import subprocess
     import sys
@@ -152,25 +156,25 @@ def startup_benchmarks(scenario: str = "cao2021/3.1") -> dict:
             raise RuntimeError(f"aan {' '.join(args)} failed: {r.stderr[-500:]}")
         return time.perf_counter() - t0
 
-    def numba_load():
-        """A process that only imports numba and loads its lowering registries, as loading any cached
-        compiled function does first (``load_overload`` calls ``refresh()``; numba.np.arraymath's BLAS check
-        imports scipy.linalg there): the part of a warm start that no cache can remove."""
-        code = "import numba\nfrom numba.core.registry import cpu_target\ncpu_target.target_context.refresh()\n"
+    def python(code):
         t0 = time.perf_counter()
         r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
         if r.returncode != 0:
-            raise RuntimeError(f"loading numba failed: {r.stderr[-500:]}")
+            raise RuntimeError(f"{code!r} failed: {r.stderr[-500:]}")
         return time.perf_counter() - t0
 
+    refresh = "import numba\nfrom numba.core.registry import cpu_target\ncpu_target.target_context.refresh()\n"
     with tempfile.TemporaryDirectory(prefix="aan-bench-cache-") as cache:
         env = {**os.environ, "AAN_CACHE_DIR": cache}
-        show = min(wall(["show", scenario], env) for _ in range(2))
+        heavy = {**env, "AAN_NUMBA_LIGHT_LOAD": "0"}
         cold = wall(["run", scenario, "--json"], env)
-        warm = min(wall(["run", scenario, "--json"], env) for _ in range(2))
-    floor = min(numba_load() for _ in range(2))
+        rounds = [(wall(["show", scenario], env), wall(["run", scenario, "--json"], env),
+                   wall(["run", scenario, "--json"], heavy), python("import numba"), python(refresh))
+                  for _ in range(max(1, repeats))]
+    show, warm, warm_heavy, imp, floor = (min(r[i] for r in rounds) for i in range(5))
     return {"show_s": show, "cold_start_s": cold, "warm_start_s": warm, "warm_start_over_show": warm / show,
-            "numba_load_s": floor, "numba_load_over_show": floor / show}
+            "warm_start_numba_load_s": warm_heavy, "numba_import_s": imp, "numba_load_s": floor,
+            "numba_load_over_show": floor / show}
 
 
 #: what ``aan bench`` says it takes (measured on a quiet 2-core machine with a warm loop cache: Cao ~80 s (single,
@@ -239,6 +243,33 @@ def _cao_benchmarks(batch: int, repeats: int) -> dict:
     }
 
 
+def machine() -> dict:
+    """What the rates were measured on: the CPU's model (``/proc/cpuinfo``, else ``platform.processor()``), the
+    CPU numba compiles for (``NUMBA_CPU_NAME``, else LLVM's host name, e.g. ``znver3``, ``rocketlake``), the
+    widest vectors it compiles for (from ``NUMBA_CPU_FEATURES``, else the host's: 512 bits with AVX-512F, 256
+    with AVX2, else 128), the cores this process may use, and the OS. The batch-vectorised loop's rate follows the vector width (``docs/architecture.md``)."""
+    import os
+    import platform
+
+    import llvmlite.binding as ll
+    from numba.core import config
+
+    model = None
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            model = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), None)
+    except OSError:
+        pass
+    if config.CPU_FEATURES:  # NUMBA_CPU_FEATURES: "+avx2,-avx512f,..."
+        features = {f[1:]: f[0] == "+" for f in config.CPU_FEATURES.split(",") if f[:1] in "+-" and len(f) > 1}
+    else:
+        features = ll.get_host_cpu_features()
+    bits = 512 if features.get("avx512f") else 256 if features.get("avx2") else 128
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return {"cpu_model": model or platform.processor() or None, "cpu": config.CPU_NAME or ll.get_host_cpu_name(),
+            "vector_bits": bits, "cores": cores, "platform": platform.platform()}
+
+
 def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu: bool = True,
                    startup: bool = True, progress=None, xu_batch: int = 1000, cao: bool = True) -> dict:
     """Return single- and batch-robot step rates and the speed-up over solve_ivp.
@@ -298,4 +329,9 @@ def run_benchmarks(*, batch: int = 1000, repeats: int = 3, han: bool = True, xu:
         t0 = time.perf_counter()
         out |= startup_benchmarks()
         done("start-up", t0)
+    from .provenance import provenance
+
+    out["machine"] = machine()
+    out["provenance"] = provenance(run="bench", batch=batch, xu_batch=xu_batch, repeats=repeats,
+                                   parts=[p for p, on in zip(PARTS, (cao, han, xu, startup)) if on])
     return out

@@ -456,10 +456,16 @@ def bench(as_json: bool = typer.Option(False, "--json", help="print one JSON obj
         sys.stdout.write(json.dumps({k: res[k] for k in keys} | {k: v for k, v in res.items() if k not in keys})
                          + "\n")
         return
+    m, prov = res.get("machine"), res.get("provenance")
+    caption = None if m is None else (f"on {m['cpu_model']} ({m['cpu']}, {m['vector_bits']}-bit vectors, "
+                                      f"{m['cores']} cores)" + (f"; aan {prov['aan']['version']}" if prov else ""))
     t = Table("measure", "value")
     for k, v in res.items():
-        t.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v))
+        if k not in ("machine", "provenance"):
+            t.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v))
     out.print(t)
+    if caption:
+        out.print(caption)
 
 
 from .rt.cli import rt_app  # noqa: E402  (typer only; the runtime loads on use)

@@ -51,7 +51,11 @@ from pathlib import Path
 
 import numba as nb
 
+from .. import _numba_load
 from .._cache import cache_root
+
+# aan's cached loops and kernels load without numba's registry refresh (0.5 s a process; see the module)
+_numba_load.install()
 
 #: Result of a robot's trial in ``status``: 0 ok, 1 diverged (state became non-finite),
 #: 2 out of workspace (finite state beyond the robot's declared workspace, see ``WorkspaceLimits``).
