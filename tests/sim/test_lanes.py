@@ -169,3 +169,24 @@ def test_simd_option_is_checked():
         SimOptions(simd=1)
     with pytest.raises(ConfigError, match="continuous control only"):
         SimOptions(simd=True, control="zoh")
+
+
+def test_the_engine_names_the_loops_arguments_as_the_loops_do():
+    """``simulate`` builds the loops' arguments by name (``LOOP_ARGS``) and re-runs a robot's rows by name: the
+    names are run_trial's parameters in both loop sources (read from the files, not from numba), the lanes
+    loop's being the reference loop's without the reference tables."""
+    import ast
+    from pathlib import Path
+
+    import aan.sim.engine as engine
+
+    def params(file):
+        tree = ast.parse(Path(engine.__file__).with_name(file).read_text(encoding="utf-8"))
+        fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "run_trial")
+        return tuple(a.arg for a in fn.args.args)
+
+    assert params("_loop.py") == engine.LOOP_ARGS
+    assert params("_loop_lanes.py") == engine.LANES_ARGS == engine.LOOP_ARGS[:engine._N_LANES_ARGS]
+    assert set(engine.OUT_ARGS) <= set(engine.ROW_ARGS) <= set(engine.LANES_ARGS)
+    assert "pst" not in engine.ROW_ARGS and "pw" not in engine.ROW_ARGS   # one for the batch
+    assert engine.LOOP_ARGS[engine._STATUS] == "status"

@@ -5,8 +5,8 @@ when the suite has compiled them already). In the next ones the loops load from 
 hits):
 - with the light load, ``numba.np.arraymath`` (one of the registries ``refresh()`` imports) is still not
   imported after the run, so the refresh was skipped; with ``AAN_NUMBA_LIGHT_LOAD=0`` it is;
-- both give the same numbers, bit for bit (a hash of every recorded array), for the serial loop and the
-  parallel one (whose thread pool starts on load);
+- both give the same numbers, bit for bit (a hash of every recorded array), for the parallel loop (whose thread
+  pool starts on load; tests/sim/test_loop_cache.py loads the serial one, light, and checks its numbers);
 - after the light load, a function outside aan that is in numba's cache loads the way numba does it (the
   registries are imported then), and a new function that needs those registries (``np.sum``, lowered in
   ``numba.np.arraymath``) still compiles in the same process.
@@ -33,14 +33,12 @@ from aan.sim.engine import trial_kernel
 
 args = (Arm2(), ConstantTorque([3.0, 0.0]), Setpoint([0.5, 0.0]), ImpedanceController(K=20.0, D=4.0))
 h, hits = hashlib.sha256(), 0
-for parallel in (False, True):
-    res = simulate(*args, q0=[0.0, 0.0], qd0=[0.0, 0.0],
-                   options=SimOptions(trial_period=0.05, trials=2, parallel=parallel))
-    for s in res.summaries:
-        h.update(np.ascontiguousarray(s.final).tobytes())
-    h.update(np.ascontiguousarray(res.traces).tobytes())
-    rt, _ = trial_kernel(*args, parallel=parallel)
-    hits += sum(rt.stats.cache_hits.values())
+res = simulate(*args, q0=[0.0, 0.0], qd0=[0.0, 0.0], options=SimOptions(trial_period=0.05, trials=2, parallel=True))
+for s in res.summaries:
+    h.update(np.ascontiguousarray(s.final).tobytes())
+h.update(np.ascontiguousarray(res.traces).tobytes())
+rt, _ = trial_kernel(*args, parallel=True)
+hits += sum(rt.stats.cache_hits.values())
 after_aan = "numba.np.arraymath" in sys.modules
 sys.path.insert(0, sys.argv[1])
 import aan_light_load_user_fn as user
@@ -77,7 +75,7 @@ def test_cached_loops_load_without_the_registry_refresh_and_give_the_same_number
     first = _run(tmp_path)                                  # compiles what is not cached yet
     light = _run(tmp_path)
     heavy = _run(tmp_path, AAN_NUMBA_LIGHT_LOAD="0")
-    assert light["hits"] >= 2 and heavy["hits"] >= 2        # both loops loaded from the cache
+    assert light["hits"] >= 1 and heavy["hits"] >= 1        # the loop loaded from the cache
     assert light["user_hits"] == 1 and heavy["user_hits"] == 1
     assert light["after_aan"] is False                      # the refresh was skipped
     assert heavy["after_aan"] is True                       # numba's own load refreshes

@@ -407,10 +407,12 @@ def simulate(robot, patient: Patient, reference: Reference, controller: Controll
             rtab, ktab = _reference_tables(robot, reference, controller, arrays, pm, shared, N,
                                            B * options.trials, simd=options.simd, fastmath=options.fastmath,
                                            dt=options.dt)
-        args = [xz, arrays["robot"], pm, shared, arrays["patient"], arrays["reference"], pc, pst, ps, pw, prev,
-                prev_step, cur, i, options.dt, N, options.control_every,
-                options.record_every if keep else 0, rec, sums, sumsq, final, counters, status, n_samples, x_end,
-                rtab, ktab]
+        named = dict(x0=xz, pp=arrays["robot"], pm=pm, shared=shared, ph=arrays["patient"], pref=arrays["reference"],
+                     pc=pc, pst=pst, ps=ps, pw=pw, prev=prev, prev_step=prev_step, cur=cur, trial=i, dt=options.dt,
+                     n_steps=N, ctrl_every=options.control_every, rec_every=options.record_every if keep else 0,
+                     rec=rec, sums=sums, sumsq=sumsq, final=final, counters=counters, status=status,
+                     n_samples=n_samples, x_end=x_end, rtab=rtab, ktab=ktab)
+        args = [named[name] for name in LOOP_ARGS]
         if options.simd:
             rows = (bool(np.all(shared)),
                     (arrays["robot"].shape[1], pm.shape[1], arrays["patient"].shape[1], arrays["reference"].shape[1],
@@ -509,25 +511,31 @@ def _reference_tables(robot, reference, controller, arrays, pm, shared, n_steps:
     return rtab, ktab
 
 
-#: the batch-vectorised loop's arguments: the reference loop's without the tables (``rtab``, ``ktab``), which
-#: come last
-_N_LANES_ARGS = 26
-
-#: positions in the trial loop's arguments of the outputs that a re-run robot's trial rewrites, and of every
-#: argument with one row per robot (or a single row shared by the batch; never the static block or workspace)
-_OUT_ARGS = (12, 18, 19, 20, 21, 22, 23, 24, 25)
-_ROW_ARGS = (0, 1, 2, 3, 4, 5, 6, 8, 10) + _OUT_ARGS
+#: the trial loop's arguments, in order (``run_trial`` of :mod:`aan.sim._loop`; a test holds the two equal)
+LOOP_ARGS = ("x0", "pp", "pm", "shared", "ph", "pref", "pc", "pst", "ps", "pw", "prev", "prev_step", "cur", "trial",
+             "dt", "n_steps", "ctrl_every", "rec_every", "rec", "sums", "sumsq", "final", "counters", "status",
+             "n_samples", "x_end", "rtab", "ktab")
+#: the batch-vectorised loop's (:mod:`aan.sim._loop_lanes`): the same without the reference tables, which come last
+LANES_ARGS = LOOP_ARGS[:LOOP_ARGS.index("rtab")]
+_N_LANES_ARGS = len(LANES_ARGS)
+#: the outputs that a re-run robot's trial rewrites (the learned profile ``cur`` among them), and every argument
+#: with one row per robot or a single row shared by the batch (never the static block ``pst`` or the workspace)
+OUT_ARGS = ("cur", "rec", "sums", "sumsq", "final", "counters", "status", "n_samples", "x_end")
+ROW_ARGS = ("x0", "pp", "pm", "shared", "ph", "pref", "pc", "ps", "prev") + OUT_ARGS
+_OUT_ARGS = tuple(LOOP_ARGS.index(n) for n in OUT_ARGS)
+_ROW_ARGS = tuple(LOOP_ARGS.index(n) for n in ROW_ARGS)
+_STATUS = LOOP_ARGS.index("status")
 
 
 def _rerun_on_reference(run_trial, args: list, B: int) -> None:
     """Re-run, with the reference loop ``run_trial``, the robots that the batch-vectorised loop marked
     ``STATUS_RERUN``, on their rows of every per-robot argument, and write their outputs back."""
-    status = args[23]
+    status = args[_STATUS]
     bad = np.flatnonzero(status == STATUS_RERUN)
     if bad.size == 0:
         return
     sub = [a[bad] if j in _ROW_ARGS and a.shape[0] == B else a for j, a in enumerate(args)]
-    sub[23] = np.zeros(bad.size, dtype=np.int64)
+    sub[_STATUS] = np.zeros(bad.size, dtype=np.int64)
     run_trial(*sub)
     for j in _OUT_ARGS:
         if args[j].shape[0] == B:
