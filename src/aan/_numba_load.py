@@ -10,7 +10,8 @@ A cached function is machine code. Loading it needs numba's runtime (NRT, for th
 not the registries: they are used only to *lower* (compile) a function, and every compile refreshes them
 itself (``numba.core.compiler.CompilerBase.__init__``). So for aan's own functions, :func:`install` makes
 the load initialise the runtime and skip the refresh. A cache miss compiles as before, with the full
-refresh. Functions outside aan (a user's own ``@njit(cache=True)``) load as numba does it.
+refresh. A load that fails without the refresh is retried by numba's own load, which refreshes first (and
+raises what it raises). Functions outside aan (a user's own ``@njit(cache=True)``) load as numba does it.
 
 ``AAN_NUMBA_LIGHT_LOAD=0`` turns this off (numba's own load for everything). The patch uses two private
 methods of ``numba.core.caching.Cache`` (``_load_overload``, ``_guard_against_spurious_io_errors``) of the
@@ -57,8 +58,11 @@ def install() -> bool:
         if not (enabled() and _is_own(self)):
             return numba_load(self, sig, target_context)
         rtsys.initialize(target_context)  # the runtime the loaded code calls (idempotent)
-        with self._guard_against_spurious_io_errors():
-            return self._load_overload(sig, target_context)
+        try:
+            with self._guard_against_spurious_io_errors():
+                return self._load_overload(sig, target_context)
+        except Exception:  # noqa: BLE001 - whatever the light load missed, numba's own load decides
+            return numba_load(self, sig, target_context)
 
     load_overload.__doc__ = numba_load.__doc__
     load_overload.__aan_light__ = True

@@ -247,7 +247,8 @@ def machine() -> dict:
     """What the rates were measured on: the CPU's model (``/proc/cpuinfo``, else ``platform.processor()``), the
     CPU numba compiles for (``NUMBA_CPU_NAME``, else LLVM's host name, e.g. ``znver3``, ``rocketlake``), the
     widest vectors it compiles for (from ``NUMBA_CPU_FEATURES``, else the host's: 512 bits with AVX-512F, 256
-    with AVX2, else 128), the cores this process may use, and the OS. The batch-vectorised loop's rate follows the vector width (``docs/architecture.md``)."""
+    with AVX2, else 128), the cores this process may use, and the OS. The batch-vectorised loop's rate follows
+    the vector width (``docs/architecture.md``)."""
     import os
     import platform
 

@@ -104,3 +104,44 @@ def test_the_patch_is_in_place_and_takes_only_aan_functions():
     assert not _numba_load._is_own(FakeCache("aanother"))
     assert not _numba_load._is_own(FakeCache("numpy.linalg"))
     assert not _numba_load._is_own(FakeCache("__main__"))
+
+
+def test_the_light_load_skips_the_refresh_and_a_load_that_fails_is_retried_by_numba_s_own():
+    """On a fake cache and context: an aan function's load does not refresh the context; one that raises is
+    retried by numba's load, which refreshes first and returns what the cache then gives."""
+    import contextlib
+
+    from numba.core import caching
+    from numba.core.registry import cpu_target
+    from numba.core.runtime import rtsys
+
+    from aan.sim import kernel  # noqa: F401  (installs the patch)
+
+    rtsys.initialize(cpu_target.target_context)  # the light load's runtime step is then a no-op
+
+    class Context:
+        def __init__(self):
+            self.refreshed = 0
+
+        def refresh(self):
+            self.refreshed += 1
+
+    class FakeCache:
+        _py_func = type("F", (), {"__module__": "aan.fake"})()
+
+        def __init__(self, fail_first):
+            self.fail_first, self.calls = fail_first, 0
+
+        def _guard_against_spurious_io_errors(self):
+            return contextlib.nullcontext()
+
+        def _load_overload(self, sig, target_context):
+            self.calls += 1
+            if self.fail_first and self.calls == 1:
+                raise KeyError("a registry the light load did not import")
+            return "loaded"
+
+    ok, ctx = FakeCache(fail_first=False), Context()
+    assert caching.Cache.load_overload(ok, None, ctx) == "loaded" and ctx.refreshed == 0 and ok.calls == 1
+    bad, ctx = FakeCache(fail_first=True), Context()
+    assert caching.Cache.load_overload(bad, None, ctx) == "loaded" and ctx.refreshed == 1 and bad.calls == 2
