@@ -50,7 +50,8 @@ batch, fixed for the run). They are a **per-robot row**: the estimator's block (
 estimator model's muscles, an activation table of the trial) follows the Xu law's parameters in the controller's
 row, written per trial by the estimator's adapter; the MyoLeg geometry (370 528 floats with its padded stride,
 the same for every patient) stays in the static block. The patient's own row holds the same kind of block with
-its true muscles and the trial's drive; its geometry is compiled into its kernel (:func:`patient_kernel`: patients have no static block).
+its true muscles and the trial's drive; its geometry is compiled into its kernel (:func:`patient_kernel`:
+patients have no static block).
 Per robot and trial that is 6 + 92 + 14 n floats per row, n = T/0.01 s + 1 (a 5 s gait trial: 57 kB per row, two
 rows per robot).
 
